@@ -1,0 +1,174 @@
+"""Knobs of the Minefield Navigation Environment and its pheromone medium, validated once.
+
+Every knob of the world (SPEC section 2) and of the digital pheromone medium (section 3) lives in
+one frozen dataclass, :class:`MinefieldConfig`. ``validate()`` checks each knob against its allowed
+range and raises ``ValueError`` naming the knob and the range, so a bad value never reaches a world.
+
+The reward weights ``sigma``, ``lambda_`` and ``beta`` (eq. 12-14), the evaporation rate ``evaporation`` (rho) and
+the Gaussian width ``c`` are provisional defaults picked by hand for the 16x16 task; they are the
+values tuning replaces.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+ACTION_SETS = ("compass8", "turn5")
+ID_ENCODINGS = ("onehot", "scalar")
+DEPOSIT_MODES = ("arrival", "trail")
+ATTRACTOR_RULES = ("argmax", "proportional")
+
+
+@dataclass(frozen=True)
+class MinefieldConfig:
+    """All knobs of one minefield task (world + reward + pheromone medium).
+
+    :param size: side of the square field; cells (x, y) with 0 <= x, y < size.
+    :param n_agents: agents per world.
+    :param n_mines: mines per world.
+    :param n_targets: targets per world; agent i heads for target ``i % n_targets``.
+    :param max_steps: a trial ends after this many steps (the survivors time out).
+    :param sense_range: sonar ray length and radius of the attractor candidates, in cells.
+    :param actions: ``"compass8"`` (8 absolute moves N, NE, ..., NW) or ``"turn5"``
+        (turn -90/-45/0/+45/+90 degrees, then move one cell).
+    :param min_start_distance: least Chebyshev distance from a start to its agent's target.
+    :param id_encoding: agent id in the observation, ``"onehot"`` over n_agents or one ``"scalar"``.
+    :param turn_penalty: r_turn = -turn_penalty * (45-degree steps turned) / 4.
+    :param stop_penalty: r_stop = -stop_penalty when a move left the agent on its cell.
+    :param sigma: weight of r_close (eq. 12), in [0, 1].
+    :param lambda_: weight of r_range (eq. 13), in [0, 1].
+    :param beta: weight of r_attractor (eq. 14), in [0, 1].
+    :param pheromone: whether the view holds the pheromone medium (False is the ablation).
+    :param deposit: ``"arrival"`` (targets of arriving agents) or ``"trail"`` (cells of agents on the field).
+    :param evaporation: rho, the evaporation rate of eq. 9, in (0, 1].
+    :param diffusion: kappa, the share each of the 4 neighbours passes on (the paper's Delta_diffuse).
+    :param eps_0: pheromone deposited per node of D(t) (eq. 10).
+    :param eps_min: lower bound of the pheromone level; a node is an attractor candidate above it.
+    :param eps_max: upper bound of the pheromone level.
+    :param gauss_a: peak of the Gaussian D (eq. 8).
+    :param gauss_b: mean of the Gaussian D, on distance / sense_range.
+    :param c: standard deviation of the Gaussian D, on distance / sense_range.
+    :param attractor_rule: ``"argmax"`` (eq. 7) or ``"proportional"`` (sampling by eq. 6).
+    """
+
+    size: int = 16
+    n_agents: int = 4
+    n_mines: int = 15
+    n_targets: int = 1
+    max_steps: int = 30
+    sense_range: int = 5
+    actions: str = "compass8"
+    min_start_distance: int = 4
+    id_encoding: str = "onehot"
+    turn_penalty: float = 0.05
+    stop_penalty: float = 0.1
+    sigma: float = 0.1
+    lambda_: float = 0.1
+    beta: float = 0.1
+    pheromone: bool = True
+    deposit: str = "arrival"
+    evaporation: float = 0.1
+    diffusion: float = 0.05
+    eps_0: float = 1.0
+    eps_min: float = 0.0
+    eps_max: float = 10.0
+    gauss_a: float = 1.0
+    gauss_b: float = 0.0
+    c: float = 0.25
+    attractor_rule: str = "argmax"
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> MinefieldConfig:
+        """Build and validate a config; unknown knobs are a ``ValueError`` listing the known ones."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise ValueError(f"unknown minefield knob(s) {unknown}; known knobs: {sorted(known)}")
+        config = cls(**kwargs)
+        config.validate()
+        return config
+
+    def replace(self, **changes: Any) -> MinefieldConfig:
+        """A validated copy with some knobs changed."""
+        return MinefieldConfig.from_kwargs(**{**dataclasses.asdict(self), **changes})
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    # ---------------------------------------------------------------- derived sizes
+    @property
+    def n_actions(self) -> int:
+        return 8 if self.actions == "compass8" else 5
+
+    @property
+    def obs_dim(self) -> int:
+        """Length of the observation vector (see ``sb3_pcdqn.envs.sim`` for the layout table)."""
+        return 30 + (self.n_agents if self.id_encoding == "onehot" else 1)
+
+    # ---------------------------------------------------------------- validation
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first knob outside its allowed range."""
+        _int_at_least("size", self.size, 2)
+        _int_at_least("n_agents", self.n_agents, 1)
+        _int_at_least("n_mines", self.n_mines, 0)
+        _int_in("n_targets", self.n_targets, 1, self.n_agents, "1..n_agents")
+        _int_at_least("max_steps", self.max_steps, 1)
+        _int_at_least("sense_range", self.sense_range, 1)
+        _choice("actions", self.actions, ACTION_SETS)
+        _int_in("min_start_distance", self.min_start_distance, 0, self.size - 1, "0..size-1")
+        _choice("id_encoding", self.id_encoding, ID_ENCODINGS)
+        cells = self.size * self.size
+        free = cells - self.n_agents - self.n_targets
+        if self.n_mines > free:
+            raise ValueError(
+                f"n_mines={self.n_mines} cannot fit: a {self.size}x{self.size} field with "
+                f"{self.n_agents} agents and {self.n_targets} targets holds at most {max(free, 0)} mines"
+            )
+        if self.n_agents + self.n_targets > cells:
+            raise ValueError(
+                f"n_agents={self.n_agents} cannot fit: a {self.size}x{self.size} field holds at most "
+                f"{cells - self.n_targets} agents beside {self.n_targets} targets"
+            )
+        _real_in("turn_penalty", self.turn_penalty, 0.0, math.inf, "[0, inf)")
+        _real_in("stop_penalty", self.stop_penalty, 0.0, math.inf, "[0, inf)")
+        _real_in("sigma", self.sigma, 0.0, 1.0, "[0, 1]")
+        _real_in("lambda_", self.lambda_, 0.0, 1.0, "[0, 1]")
+        _real_in("beta", self.beta, 0.0, 1.0, "[0, 1]")
+        if not isinstance(self.pheromone, bool):
+            raise ValueError(f"pheromone must be true or false, got {self.pheromone!r}")
+        _choice("deposit", self.deposit, DEPOSIT_MODES)
+        _real_in("evaporation", self.evaporation, 0.0, 1.0, "(0, 1]", open_low=True)
+        _real_in("diffusion", self.diffusion, 0.0, 1.0, "[0, 1]")
+        _real_in("eps_min", self.eps_min, 0.0, math.inf, "[0, inf)")
+        _real_in("eps_max", self.eps_max, self.eps_min, math.inf, "(eps_min, inf)", open_low=True)
+        _real_in("eps_0", self.eps_0, 0.0, self.eps_max, "(0, eps_max]", open_low=True)
+        _real_in("gauss_a", self.gauss_a, 0.0, math.inf, "(0, inf)", open_low=True)
+        _real_in("gauss_b", self.gauss_b, -math.inf, math.inf, "a finite number")
+        _real_in("c", self.c, 0.0, math.inf, "(0, inf)", open_low=True)
+        _choice("attractor_rule", self.attractor_rule, ATTRACTOR_RULES)
+
+
+def _int_at_least(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _int_in(name: str, value: Any, low: int, high: int, text: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ValueError(f"{name} must be an integer in {text} (here {low}..{high}), got {value!r}")
+
+
+def _real_in(name: str, value: Any, low: float, high: float, text: str, open_low: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = (value > low if open_low else value >= low) and value <= high
+    if not ok:
+        raise ValueError(f"{name} must be a number in {text}, got {value!r}")
+
+
+def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")

@@ -1,0 +1,365 @@
+"""The batched minefield world: K independent worlds x N agents as a few numpy arrays.
+
+The core knows mines, agents and targets, moves agents, resolves outcomes, reads the sonar and
+computes the shaped reward of eq. 11-13. It knows nothing of pheromone: r_attractor (eq. 14) and the
+medium belong to the views over it (:mod:`sb3_pcdqn.envs.sim`).
+
+Coordinates and directions
+    A cell is (x, y) with 0 <= x, y < size; north is +y. Directions are numbered clockwise from
+    north: 0 N (0, +1), 1 NE (+1, +1), 2 E (+1, 0), 3 SE (+1, -1), 4 S (0, -1), 5 SW (-1, -1),
+    6 W (-1, 0), 7 NW (-1, +1).
+
+Actions
+    ``compass8``: action a moves one cell in direction a. ``turn5``: action a turns the heading by
+    (a - 2) * 45 degrees (0 = -90, left; 4 = +90, right), then moves one cell along it. A turn5
+    agent starts facing the compass direction nearest to its target.
+
+One step, for every world at once
+    1. every agent on the field moves; a move that would leave the field is not made (the agent
+       stays and gets r_stop);
+    2. an agent on a mine has *hit a mine*; then an agent on its own target has *arrived*; then two
+       or more of the remaining agents on one cell have *collided* (all of them);
+    3. those agents leave the field; when a world reaches ``max_steps`` the rest *time out*;
+    4. the sonar is read at the new positions, against the agents still on the field;
+    5. reward (eq. 11): +1 arrived, -1 mine or collision, otherwise
+       r_turn + r_close + r_stop + r_range (the view adds r_attractor).
+
+Array shapes: K = n_worlds, N = n_agents, T = n_targets, S = size, R = sense_range,
+P = S + 2R (the sonar grid is padded by R cells of wall on each side).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sb3_pcdqn.envs import _rng
+from sb3_pcdqn.envs.config import MinefieldConfig
+
+DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
+DY = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
+DIRECTION_NAMES = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
+
+ON_FIELD, ARRIVED, HIT_MINE, COLLISION, TIMEOUT = 0, 1, 2, 3, 4
+OUTCOMES = ("arrived", "hit_mine", "collision", "timeout")  # codes 1..4
+
+_WALL, _AGENT = np.uint8(1), np.uint8(2)
+_MAX_PLACEMENT_ATTEMPTS = 1000
+_MIN_ACCEPT_RATE = 0.05
+_MINE_STREAM = 1 << 20  # attempt counter reserved for the mine draw
+
+
+@dataclass
+class StepResult:
+    """What one core step produced; every array is shaped (K, N) unless noted.
+
+    ``was_active``: on the field before the step. ``outcome``: the code reached this step (0 = still
+    on the field). ``world_done`` (K,): the world's trial ended this step. ``reward``: eq. 11 without
+    r_attractor (0 for agents not on the field). ``otherwise``: the agent got the shaped branch of
+    eq. 11. ``sonar`` (16, K, N): obstacle then agent sonar at the new positions.
+    """
+
+    was_active: np.ndarray
+    outcome: np.ndarray
+    world_done: np.ndarray
+    reward: np.ndarray
+    otherwise: np.ndarray
+    sonar: np.ndarray
+
+
+class MinefieldCore:
+    """K minefield worlds with N agents each, stepped together.
+
+    State (all public, read-only for users): ``x``, ``y`` (K, N) agent cells; ``target_x``,
+    ``target_y`` (K, T); ``mine_x``, ``mine_y`` (K, M); ``active`` (K, N) on the field;
+    ``outcome`` (K, N) code of the current trial (0 while on the field); ``last_dir`` (K, N) last
+    move direction (-1 before the first move); ``heading`` (K, N) turn5 heading; ``t`` (K,) steps
+    taken in the current trial; ``trial`` (K,) trials started per world.
+    """
+
+    def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | None = None) -> None:
+        config.validate()
+        if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
+            raise ValueError(f"n_worlds must be an integer >= 1, got {n_worlds!r}")
+        self.config = config
+        self.n_worlds = K = int(n_worlds)
+        N, T, M, S, R = config.n_agents, config.n_targets, config.n_mines, config.size, config.sense_range
+        self.N, self.T, self.M, self.S, self.R = N, T, M, S, R
+        self.P = P = S + 2 * R
+        self.agent_target = np.arange(N) % T  # agent i heads for target i mod T
+
+        # sonar probes: flat offset of the r-th cell along direction d in the padded grid
+        r = np.arange(1, R + 1)
+        probe = r[:, None] * (DY[None, :] * P + DX[None, :])  # (R, 8)
+        self._probe_t = probe.astype(np.int64)[:, :, None, None]
+        self._inv_r = (1.0 / r).astype(np.float32)[:, None, None, None]
+        template = np.full((P, P), _WALL, dtype=np.uint8)
+        template[R : R + S, R : R + S] = 0
+        self._template = template
+        self._grid = np.empty((K, P, P), dtype=np.uint8)  # bit 1 wall/mine, bit 2 agent on the field
+        self._grid[:] = template
+        self._grid_flat = self._grid.reshape(-1)
+        self._world_base = (np.arange(K) * P * P).astype(np.int64)  # (K,)
+        self._claim = np.zeros(K * S * S, dtype=np.int64)  # scratch for collision detection
+        self._mark = np.zeros(K * S * S, dtype=bool)
+        self._slot_ids = np.arange(K * N, dtype=np.int64)
+
+        self.x = np.zeros((K, N), dtype=np.int64)
+        self.y = np.zeros((K, N), dtype=np.int64)
+        self.target_x = np.zeros((K, T), dtype=np.int64)
+        self.target_y = np.zeros((K, T), dtype=np.int64)
+        self.mine_x = np.zeros((K, M), dtype=np.int64)
+        self.mine_y = np.zeros((K, M), dtype=np.int64)
+        self.active = np.zeros((K, N), dtype=bool)
+        self.outcome = np.zeros((K, N), dtype=np.int8)
+        self.last_dir = np.full((K, N), -1, dtype=np.int64)
+        self.heading = np.zeros((K, N), dtype=np.int64)
+        self.t = np.zeros(K, dtype=np.int64)
+        self.trial = np.zeros(K, dtype=np.int64)
+        self._cell_ids = np.arange(S * S, dtype=np.int64)[None, :]
+        self._set_seed(seed)
+        self._check_placement_feasible()
+
+    # ------------------------------------------------------------------ placement
+    def _check_placement_feasible(self) -> None:
+        """Refuse, before any world is built, a field where placements would almost never succeed.
+
+        Also sizes the batch of start/target attempts drawn at once (a speed knob only).
+        """
+        n_try = 512
+        ok = self._draw_agents(_rng.hash_keys(0x5EED, np.arange(n_try, dtype=np.int64)))[-1]
+        rate = float(ok.mean())
+        if rate < _MIN_ACCEPT_RATE:
+            c = self.config
+            raise ValueError(
+                f"min_start_distance={c.min_start_distance} cannot be met reliably on a {c.size}x{c.size} "
+                f"field with {c.n_agents} agents and {c.n_targets} targets ({rate:.1%} of placements succeed; "
+                f"at least {_MIN_ACCEPT_RATE:.0%} needed): lower min_start_distance"
+            )
+        per_round = np.log(0.01) / np.log(1.0 - rate) if rate < 1.0 else 1.0
+        self._attempts_per_round = int(np.clip(np.ceil(per_round), 1, 64))
+
+    def _draw_agents(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One attempt per key at starts (B, N) and targets (B, T) as flat cells, and whether it is valid.
+
+        Valid: all N + T cells distinct and every start at least min_start_distance (Chebyshev)
+        from its agent's target.
+        """
+        S, N = self.S, self.N
+        cells = (_rng.hash_seq(keys, N + self.T) >> np.uint64(1)) % np.uint64(S * S)
+        cells = cells.astype(np.int64)
+        starts, targets = cells[:, :N], cells[:, N:]
+        ordered = np.sort(cells, axis=1)
+        distinct = (ordered[:, 1:] != ordered[:, :-1]).all(axis=1)
+        own = targets[:, self.agent_target]
+        cheb = np.maximum(np.abs(starts % S - own % S), np.abs(starts // S - own // S))
+        ok = distinct & (cheb >= self.config.min_start_distance).all(axis=1)
+        return starts, targets, ok
+
+    def _draw_mines(self, keys: np.ndarray, taken: np.ndarray) -> np.ndarray:
+        """(W, M) flat mine cells, distinct and off the ``taken`` cells, uniformly drawn.
+
+        Each free cell gets a hashed random key; the M smallest keys win.
+        """
+        S, M = self.S, self.M
+        cell_keys = _rng.hash_seq(keys, S * S)
+        np.put_along_axis(cell_keys, taken, np.uint64(np.iinfo(np.uint64).max), axis=1)
+        if S * S > 1024 and M < S * S // 4:
+            part = np.argpartition(cell_keys, M - 1, axis=1)[:, :M] if M else cell_keys[:, :0].astype(np.int64)
+            return np.sort(part, axis=1)
+        return np.argsort(cell_keys, axis=1)[:, :M]
+
+    def _place(self, worlds: np.ndarray) -> None:
+        """Draw starts, targets and mines for the given worlds' current trial.
+
+        The layout is uniform over all valid layouts: starts and targets are drawn by rejection
+        (attempt a of trial t in world w is a pure function of (seed, w, t, a), the first valid one is
+        taken), then the mines uniformly among the remaining cells. Since every valid (starts, targets)
+        leaves the same number of mine sets, this is the same law as rejecting whole layouts.
+        """
+        S, A = self.S, self._attempts_per_round
+        worlds = np.asarray(worlds, dtype=np.int64)
+        pending = worlds
+        starts = np.empty((worlds.size, self.N), dtype=np.int64)
+        targets = np.empty((worlds.size, self.T), dtype=np.int64)
+        where = np.arange(worlds.size)
+        first = 0
+        while pending.size:
+            if first >= _MAX_PLACEMENT_ATTEMPTS:  # pragma: no cover - ruled out at construction
+                raise RuntimeError(f"placement failed {first} times for worlds {pending.tolist()}")
+            attempts = np.arange(first, first + A, dtype=np.int64)
+            counter = (self.trial[pending][:, None] << 21) + attempts[None, :]  # attempts < 2**20
+            keys = _rng.hash_counter(self._world_keys[pending][:, None], counter)
+            st, tg, ok = self._draw_agents(keys.reshape(-1))
+            ok = ok.reshape(-1, A)
+            found = ok.any(axis=1)
+            pick = (np.arange(pending.size) * A + ok.argmax(axis=1))[found]
+            starts[where[found]] = st[pick]
+            targets[where[found]] = tg[pick]
+            pending, where = pending[~found], where[~found]
+            first += A
+        mine_keys = _rng.hash_counter(self._world_keys[worlds], (self.trial[worlds] << 21) + _MINE_STREAM)
+        mines = self._draw_mines(mine_keys, np.concatenate([starts, targets], axis=1))
+        self._set_layout(worlds, mines % S, mines // S, starts % S, starts // S, targets % S, targets // S)
+
+    def _set_layout(self, w: np.ndarray, mx: np.ndarray, my: np.ndarray, sx: np.ndarray, sy: np.ndarray,
+                    tx: np.ndarray, ty: np.ndarray) -> None:
+        """Write a layout into worlds ``w`` and start their trial (agents on the field, t = 0)."""
+        R, P = self.R, self.P
+        self.mine_x[w], self.mine_y[w] = mx, my
+        self.x[w], self.y[w] = sx, sy
+        self.target_x[w], self.target_y[w] = tx, ty
+        self._grid[w] = self._template
+        base = self._world_base[w][:, None]
+        mine_cells = base + (my + R) * P + (mx + R)
+        self._grid_flat[mine_cells[mx >= 0]] = _WALL  # x = -1 marks a hand-drawn layout's unused mine
+        self._grid_flat[base + (sy + R) * P + (sx + R)] = _AGENT
+        self.active[w] = True
+        self.outcome[w] = ON_FIELD
+        self.last_dir[w] = -1
+        dx = tx[:, self.agent_target] - sx
+        dy = ty[:, self.agent_target] - sy
+        bearing = np.degrees(np.arctan2(dx, dy))  # clockwise from north
+        self.heading[w] = np.rint(bearing / 45.0).astype(np.int64) % 8
+        self.t[w] = 0
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.seed = _rng.seed_to_int(seed)
+        worlds = np.arange(self.n_worlds, dtype=np.int64)
+        self._world_keys = _rng.hash_keys(self.seed, worlds, _rng.STREAM_PLACEMENT)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start trial 0 of every world; ``seed`` (None keeps the current one) keys every world's draws."""
+        if seed is not None:
+            self._set_seed(seed)
+        self.trial[:] = 0
+        self._place(np.arange(self.n_worlds))
+
+    def next_trial(self, worlds: np.ndarray) -> None:
+        """Start the next trial of the given worlds."""
+        self.trial[worlds] += 1
+        self._place(worlds)
+
+    def set_layout(self, world: int, mines: list[tuple[int, int]], starts: list[tuple[int, int]],
+                   targets: list[tuple[int, int]]) -> None:
+        """Put a hand-drawn layout into one world (for tests and demonstrations).
+
+        ``mines`` (M cells), ``starts`` (N cells), ``targets`` (T cells) as (x, y) tuples; fewer mines
+        than ``n_mines`` are allowed (the missing ones are placed nowhere). The trial restarts at t = 0.
+        """
+        S = self.S
+        cells = list(mines) + list(starts) + list(targets)
+        if any(not (0 <= x < S and 0 <= y < S) for x, y in cells):
+            raise ValueError(f"layout cells must lie in the {S}x{S} field, got {cells}")
+        if len(starts) != self.N or len(targets) != self.T or len(mines) > self.M:
+            raise ValueError(f"layout needs {self.N} starts, {self.T} targets and at most {self.M} mines")
+        mine_arr = np.full((self.M, 2), -1, dtype=np.int64)
+        mine_arr[: len(mines)] = np.array(mines, dtype=np.int64).reshape(-1, 2)
+        st = np.array(starts, dtype=np.int64).reshape(self.N, 2)
+        tg = np.array(targets, dtype=np.int64).reshape(self.T, 2)
+        self._set_layout(np.array([world]), mine_arr[None, :, 0], mine_arr[None, :, 1], st[None, :, 0],
+                         st[None, :, 1], tg[None, :, 0], tg[None, :, 1])
+
+    # ------------------------------------------------------------------ sensing
+    def flat_cells(self) -> np.ndarray:
+        """(K, N) index of every agent's cell in the flattened padded grid."""
+        return self._world_base[:, None] + (self.y + self.R) * self.P + (self.x + self.R)
+
+    def sonar(self, worlds: np.ndarray | None = None) -> np.ndarray:
+        """(16, K', N) float32: 1/r to the first obstacle on each of the 8 rays, then to the first agent.
+
+        Ray order follows the direction numbering; r counts cells along the ray (1 = the adjacent
+        cell) and the signal is 0 when nothing lies within sense_range. Obstacles are mines and the
+        field's edge; agents are the other agents still on the field. Rays come first so that the
+        reductions run over the leading axis.
+        """
+        cells = self.flat_cells() if worlds is None else self.flat_cells()[worlds]
+        codes = self._grid_flat[self._probe_t + cells[None, None]]  # (R, 8, K', N)
+        out = np.empty((16,) + cells.shape, dtype=np.float32)
+        np.max((codes & _WALL) * self._inv_r, axis=0, out=out[:8])
+        np.max((codes >> 1) * self._inv_r, axis=0, out=out[8:])
+        return out
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, actions: np.ndarray) -> StepResult:
+        """Advance every world one step with ``actions`` (K, N); agents off the field ignore theirs."""
+        c = self.config
+        K, N, S = self.n_worlds, self.N, self.S
+        actions = np.asarray(actions).reshape(K, N).astype(np.int64)
+        was_active = self.active.copy()
+
+        # 1. move (simultaneously); off-field moves are not made
+        if c.actions == "compass8":
+            direction = actions
+            prev = self.last_dir
+            diff = np.abs(direction - prev)
+            turn_steps = np.where(prev >= 0, np.minimum(diff, 8 - diff), 0)
+        else:
+            direction = (self.heading + actions - 2) % 8
+            turn_steps = np.abs(actions - 2)
+            self.heading = np.where(was_active, direction, self.heading)
+        nx = self.x + DX[direction]
+        ny = self.y + DY[direction]
+        inside = (nx >= 0) & (nx < S) & (ny >= 0) & (ny < S)
+        moves = inside & was_active
+        stopped = was_active & ~inside
+        old_cells = self.flat_cells()[was_active]
+        self.x = np.where(moves, nx, self.x)
+        self.y = np.where(moves, ny, self.y)
+        self.last_dir = np.where(was_active, direction, self.last_dir)
+        cells = self.flat_cells()
+
+        # 2. resolve: mine, then own target, then collisions among the rest
+        hit = was_active & ((self._grid_flat[cells] & _WALL) > 0)
+        own_tx = self.target_x[:, self.agent_target]
+        own_ty = self.target_y[:, self.agent_target]
+        arrived = was_active & ~hit & (self.x == own_tx) & (self.y == own_ty)
+        rest = was_active & ~hit & ~arrived
+        collided = np.zeros((K, N), dtype=bool)
+        if N > 1:
+            inner = (np.arange(K)[:, None] * (S * S) + self.y * S + self.x)[rest]
+            ids = self._slot_ids[: inner.size]
+            self._claim[inner] = ids
+            clash = inner[self._claim[inner] != ids]
+            if clash.size:
+                self._mark[clash] = True
+                collided[rest] = self._mark[inner]
+                self._mark[clash] = False
+        still = rest & ~collided
+
+        # 3. outcomes, time limit
+        self.t += 1
+        out = np.zeros((K, N), dtype=np.int8)
+        out[arrived] = ARRIVED
+        out[hit] = HIT_MINE
+        out[collided] = COLLISION
+        timed_out = still & (self.t >= c.max_steps)[:, None]
+        out[timed_out] = TIMEOUT
+        self.outcome = np.where(was_active, out, self.outcome)
+        self.active = still & ~timed_out
+        world_done = ~self.active.any(axis=1)
+
+        # 4. sonar against the agents still on the field (timed-out agents are read as present)
+        self._grid_flat[old_cells] = 0
+        self._grid_flat[cells[still]] = _AGENT
+        sonar = self.sonar()
+
+        # 5. shaped reward, eq. 11-13
+        dist = np.hypot(self.x[:, :, None] - self.target_x[:, None, :], self.y[:, :, None] - self.target_y[:, None, :])
+        near = dist.min(axis=2) / (S * np.sqrt(2.0))  # (K, N)
+        n_on = np.maximum(still.sum(axis=1), 1)
+        r_range = -c.lambda_ * (near * still).sum(axis=1) / n_on  # (K,)
+        shaped = (
+            -c.turn_penalty * turn_steps / 4.0
+            - c.sigma * sonar.max(axis=0)
+            - c.stop_penalty * stopped
+            + r_range[:, None]
+        )
+        reward = np.where(still, shaped, 0.0)
+        reward[arrived] = 1.0
+        reward[hit | collided] = -1.0
+        if timed_out.any():  # the survivors leave the field at the time limit
+            self._grid_flat[cells[timed_out]] = 0
+        return StepResult(was_active, np.where(was_active, out, 0).astype(np.int8), world_done,
+                          reward.astype(np.float32), still, sonar)

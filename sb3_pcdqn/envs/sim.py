@@ -1,0 +1,164 @@
+"""The simulation both views share: the core world, the pheromone medium (when on) and observations.
+
+Observation layout (float32, one row per agent, the same for every agent):
+
+=========  =====================================================================================
+columns    content
+=========  =====================================================================================
+0-7        obstacle sonar: 1/r to the first mine or field edge on rays N, NE, E, SE, S, SW, W, NW
+8-15       agent sonar: 1/r to the first other agent still on the field, same rays
+16-17      offset to the agent's own target: (tx - x) / (size - 1), (ty - y) / (size - 1)
+18-19      offset to the attractor: (ax - x) / sense_range, (ay - y) / sense_range
+20         the attractor's pheromone level / eps_max
+21         1 when the agent has an attractor (columns 18-21 are 0 without one or with pheromone off)
+22-29      last move direction, one-hot (all 0 before the first move)
+30-        agent id: one-hot over n_agents (``id_encoding="onehot"``), or one column
+           id / (n_agents - 1) (``"scalar"``, 0 for a single agent)
+=========  =====================================================================================
+
+One step (:meth:`MinefieldSim.step`): the world moves and resolves outcomes (:mod:`.core`);
+r_attractor = beta / max(1, distance from the new cell to the attractor the agent held when it
+moved) is added for agents in the shaped branch of eq. 11; the step's deposits are made (``arrival``:
+the target nodes of agents that arrived; ``trail``: the cells of agents still on the field); the field
+evaporates and diffuses; attractors for the next observation are selected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sb3_pcdqn.envs import _rng
+from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.core import ARRIVED, MinefieldCore, StepResult
+from sb3_pcdqn.envs.pheromone import PheromoneField
+
+OBS_SONAR = slice(0, 16)
+OBS_TARGET = slice(16, 18)
+OBS_ATTRACTOR = slice(18, 22)
+OBS_LAST_MOVE = slice(22, 30)
+OBS_ID_START = 30
+
+
+class MinefieldSim:
+    """K worlds x N agents: core world + pheromone medium + observation builder.
+
+    :param config: the task's knobs (validated here).
+    :param n_worlds: K.
+    :param seed: keys every world's generator (None: fresh entropy).
+    """
+
+    def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | None = None) -> None:
+        config.validate()
+        self.config = config
+        self.core = MinefieldCore(config, n_worlds, seed)
+        K, N = self.core.n_worlds, config.n_agents
+        self.n_worlds, self.n_agents = K, N
+        self.field: PheromoneField | None = None
+        if config.pheromone:
+            self.field = PheromoneField(
+                K, config.size, rho=config.evaporation, kappa=config.diffusion, eps_0=config.eps_0,
+                eps_min=config.eps_min, eps_max=config.eps_max, sense_range=config.sense_range,
+                a=config.gauss_a, b=config.gauss_b, c=config.c, rule=config.attractor_rule,
+            )
+        # the attractor each agent holds (selected for its current observation)
+        self.att_x = np.zeros((K, N), dtype=np.int64)
+        self.att_y = np.zeros((K, N), dtype=np.int64)
+        self.att_level = np.zeros((K, N), dtype=np.float64)
+        self.att_has = np.zeros((K, N), dtype=bool)
+        ids = np.arange(N)
+        if config.id_encoding == "onehot":
+            id_cols = (ids[None, :] == ids[:, None]).astype(np.float32)  # (id column, agent)
+        else:
+            id_cols = (ids / max(N - 1, 1)).astype(np.float32)[None, :]
+        self._id_cols = id_cols[:, None, :]  # (id_dim, 1, N)
+        self._dirs = np.arange(8)[:, None, None]
+        self._attractor_keys = _rng.hash_keys(self.core.seed, np.arange(K), _rng.STREAM_ATTRACTOR)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.config.obs_dim
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Start trial 0 of every world; returns observations (K, N, D)."""
+        self.core.reset(seed)
+        self._attractor_keys = _rng.hash_keys(self.core.seed, np.arange(self.n_worlds), _rng.STREAM_ATTRACTOR)
+        if self.field is not None:
+            self.field.reset()
+        self.att_has[:] = False
+        return self.observe()
+
+    def next_trial(self, worlds: np.ndarray) -> np.ndarray:
+        """Start the next trial of ``worlds``; returns their observations (len(worlds), N, D)."""
+        self.core.next_trial(worlds)
+        if self.field is not None:
+            self.field.reset(worlds)
+        self.att_has[worlds] = False
+        return self.observe(worlds)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, StepResult]:
+        """One step of every world: (observations (K, N, D), rewards (K, N) float32, core result).
+
+        A world whose trial ended is not restarted here (see :meth:`next_trial`); the observation of
+        an agent that left the field is its last one, at its final cell.
+        """
+        c, core = self.config, self.core
+        held_x, held_y, held_has = self.att_x, self.att_y, self.att_has
+        res = core.step(actions)
+        reward = res.reward
+        if self.field is not None:
+            if c.beta > 0.0:
+                gets = res.otherwise & held_has
+                if gets.any():
+                    d = np.hypot(core.x - held_x, core.y - held_y)
+                    reward = reward + np.where(gets, c.beta / np.maximum(1.0, d), 0.0).astype(np.float32)
+            if c.deposit == "arrival":
+                w, k = np.nonzero(res.outcome == ARRIVED)
+                tgt = core.agent_target[k]
+                self.field.deposit(w, core.target_x[w, tgt], core.target_y[w, tgt])
+            else:
+                w, k = np.nonzero(res.otherwise)
+                self.field.deposit(w, core.x[w, k], core.y[w, k])
+            self.field.step()
+            self._select(res.otherwise)
+        return self.observe(sonar=res.sonar), reward, res
+
+    def _select(self, who: np.ndarray) -> None:
+        assert self.field is not None
+        uniforms = None
+        if self.config.attractor_rule == "proportional":
+            core = self.core
+            counter = (core.trial[:, None] << 24) + (core.t[:, None] << 12) + np.arange(self.n_agents)[None, :]
+            uniforms = _rng.uniform(_rng.hash_counter(self._attractor_keys[:, None], counter))
+        self.att_x, self.att_y, self.att_level, self.att_has = self.field.select_attractors(
+            self.core.x, self.core.y, who, uniforms
+        )
+
+    # ------------------------------------------------------------------ observations
+    def observe(self, worlds: np.ndarray | None = None, sonar: np.ndarray | None = None) -> np.ndarray:
+        """Observations (K', N, D) float32 of the given worlds (all when None), laid out as the table above."""
+        c, core = self.config, self.core
+        sel = slice(None) if worlds is None else worlds
+        if sonar is None:
+            sonar = core.sonar(None if worlds is None else np.asarray(worlds))
+        x, y = core.x[sel], core.y[sel]
+        n_w = x.shape[0]
+        cols = np.empty((c.obs_dim, n_w, self.n_agents), dtype=np.float32)  # feature-major, transposed once
+        cols[OBS_SONAR] = sonar
+        tgt = core.agent_target
+        scale = 1.0 / (c.size - 1)
+        cols[16] = (core.target_x[sel][:, tgt] - x) * scale
+        cols[17] = (core.target_y[sel][:, tgt] - y) * scale
+        has = self.att_has[sel]
+        if self.field is not None and has.any():
+            inv_r = 1.0 / c.sense_range
+            cols[18] = np.where(has, (self.att_x[sel] - x) * inv_r, 0.0)
+            cols[19] = np.where(has, (self.att_y[sel] - y) * inv_r, 0.0)
+            cols[20] = np.where(has, self.att_level[sel] / c.eps_max, 0.0)
+            cols[21] = has
+        else:
+            cols[OBS_ATTRACTOR] = 0.0
+        cols[OBS_LAST_MOVE] = core.last_dir[sel][None] == self._dirs
+        cols[OBS_ID_START:] = self._id_cols
+        return cols.transpose(1, 2, 0).copy()
