@@ -338,7 +338,7 @@ class MinefieldCore:
         out[timed_out] = TIMEOUT
         self.outcome = np.where(was_active, out, self.outcome)
         self.active = still & ~timed_out
-        world_done = ~self.active.any(axis=1)
+        world_done = np.logical_not(self.active.any(axis=1))
 
         # 4. sonar against the agents still on the field (timed-out agents are read as present)
         self._grid_flat[old_cells] = 0

@@ -24,7 +24,8 @@ import numpy as np
 from sb3_pcdqn.envs.config import ATTRACTOR_RULES
 
 
-def gaussian_d(d: np.ndarray | float, sense_range: float, a: float = 1.0, b: float = 0.0, c: float = 0.25) -> np.ndarray:
+def gaussian_d(d: np.ndarray | float, sense_range: float, a: float = 1.0, b: float = 0.0,
+               c: float = 0.25) -> np.ndarray:
     """Eq. 8 on the normalised distance: ``a * exp(-(d / sense_range - b)**2 / (2 c**2))``."""
     if c <= 0:
         raise ValueError(f"c must be a number in (0, inf), got {c!r}")
@@ -153,7 +154,7 @@ class PheromoneField:
             own generator when None.
         :return: attractor x, attractor y, its level eps_j, and whether the agent has one.
         """
-        K, R, P = self.n_worlds, self.sense_range, self.P
+        R, P = self.sense_range, self.P
         x = np.asarray(x, dtype=np.int64)
         y = np.asarray(y, dtype=np.int64)
         shape = x.shape
@@ -166,7 +167,6 @@ class PheromoneField:
         if not serve.any():
             return ax, ay, level, has
         w, k = np.nonzero(serve)
-        del K
         cells = self._world_base[w] + (y[w, k] + R) * P + (x[w, k] + R)
         vals = self._pad_flat[cells[:, None] + self._disc[None, :]]  # (n, C)
         valid = vals > self.eps_min
