@@ -72,7 +72,7 @@ class MinefieldCore:
     """K minefield worlds with N agents each, stepped together.
 
     State (all public, read-only for users): ``x``, ``y`` (K, N) agent cells; ``target_x``,
-    ``target_y`` (K, T); ``mine_x``, ``mine_y`` (K, M); ``active`` (K, N) on the field;
+    ``target_y`` (K, T); ``own_target_x``, ``own_target_y`` (K, N) each agent's own target; ``mine_x``, ``mine_y`` (K, M); ``active`` (K, N) on the field;
     ``outcome`` (K, N) code of the current trial (0 while on the field); ``last_dir`` (K, N) last
     move direction (-1 before the first move); ``heading`` (K, N) turn5 heading; ``t`` (K,) steps
     taken in the current trial; ``trial`` (K,) trials started per world.
@@ -92,7 +92,7 @@ class MinefieldCore:
         # sonar probes: flat offset of the r-th cell along direction d in the padded grid
         r = np.arange(1, R + 1)
         probe = r[:, None] * (DY[None, :] * P + DX[None, :])  # (R, 8)
-        self._probe_t = probe.astype(np.int64)[:, :, None, None]
+        self._probe = probe.astype(np.int64).reshape(-1, 1)
         self._inv_r = (1.0 / r).astype(np.float32)[:, None, None, None]
         template = np.full((P, P), _WALL, dtype=np.uint8)
         template[R : R + S, R : R + S] = 0
@@ -101,14 +101,21 @@ class MinefieldCore:
         self._grid[:] = template
         self._grid_flat = self._grid.reshape(-1)
         self._world_base = (np.arange(K) * P * P).astype(np.int64)  # (K,)
-        self._claim = np.zeros(K * S * S, dtype=np.int64)  # scratch for collision detection
-        self._mark = np.zeros(K * S * S, dtype=bool)
+        self._claim = np.zeros(K * P * P, dtype=np.int64)  # scratch for collision detection
+        self._mark = np.zeros(K * P * P, dtype=bool)
+        self._cell_base = (self._world_base + R * P + R)[:, None]  # flat index of (0, 0) per world
+        self._cells = np.zeros((K, N), dtype=np.int64)  # flat padded index of every agent's cell
+        self._own_target_cell = np.zeros((K, N), dtype=np.int64)
+        self._turn_coef = -config.turn_penalty / 4.0
+        self._range_coef = -config.lambda_ / (S * np.sqrt(2.0))
         self._slot_ids = np.arange(K * N, dtype=np.int64)
 
         self.x = np.zeros((K, N), dtype=np.int64)
         self.y = np.zeros((K, N), dtype=np.int64)
         self.target_x = np.zeros((K, T), dtype=np.int64)
         self.target_y = np.zeros((K, T), dtype=np.int64)
+        self.own_target_x = np.zeros((K, N), dtype=np.int64)  # target_x of each agent's own target
+        self.own_target_y = np.zeros((K, N), dtype=np.int64)
         self.mine_x = np.zeros((K, M), dtype=np.int64)
         self.mine_y = np.zeros((K, M), dtype=np.int64)
         self.active = np.zeros((K, N), dtype=bool)
@@ -117,7 +124,12 @@ class MinefieldCore:
         self.heading = np.zeros((K, N), dtype=np.int64)
         self.t = np.zeros(K, dtype=np.int64)
         self.trial = np.zeros(K, dtype=np.int64)
-        self._cell_ids = np.arange(S * S, dtype=np.int64)[None, :]
+        # layouts generated ahead: trials [_stock_first[w], _stock_first[w] + _depth) of world w
+        self._depth = int(np.clip(2**22 // (K * S * S), 1, 32))
+        self._stock_first = np.full(K, -1, dtype=np.int64)
+        self._stock_mines = np.zeros((K, self._depth, M), dtype=np.int64)
+        self._stock_starts = np.zeros((K, self._depth, N), dtype=np.int64)
+        self._stock_targets = np.zeros((K, self._depth, T), dtype=np.int64)
         self._set_seed(seed)
         self._check_placement_feasible()
 
@@ -158,50 +170,79 @@ class MinefieldCore:
         return starts, targets, ok
 
     def _draw_mines(self, keys: np.ndarray, taken: np.ndarray) -> np.ndarray:
-        """(W, M) flat mine cells, distinct and off the ``taken`` cells, uniformly drawn.
+        """(L, M) flat mine cells, distinct and off the ``taken`` cells: a uniformly drawn set per key.
 
-        Each free cell gets a hashed random key; the M smallest keys win.
+        Each free cell gets a hashed random key; the cells of the M smallest keys are the mines.
         """
         S, M = self.S, self.M
+        if M == 0:
+            return np.zeros((keys.size, 0), dtype=np.int64)
         cell_keys = _rng.hash_seq(keys, S * S)
         np.put_along_axis(cell_keys, taken, np.uint64(np.iinfo(np.uint64).max), axis=1)
-        if S * S > 1024 and M < S * S // 4:
-            part = np.argpartition(cell_keys, M - 1, axis=1)[:, :M] if M else cell_keys[:, :0].astype(np.int64)
-            return np.sort(part, axis=1)
-        return np.argsort(cell_keys, axis=1)[:, :M]
+        return np.argpartition(cell_keys, M - 1, axis=1)[:, :M]
 
-    def _place(self, worlds: np.ndarray) -> None:
-        """Draw starts, targets and mines for the given worlds' current trial.
+    def _generate(self, worlds: np.ndarray, trials: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Layouts of the (world, trial) pairs: mines (L, M), starts (L, N), targets (L, T) as flat cells.
 
         The layout is uniform over all valid layouts: starts and targets are drawn by rejection
         (attempt a of trial t in world w is a pure function of (seed, w, t, a), the first valid one is
         taken), then the mines uniformly among the remaining cells. Since every valid (starts, targets)
         leaves the same number of mine sets, this is the same law as rejecting whole layouts.
         """
-        S, A = self.S, self._attempts_per_round
-        worlds = np.asarray(worlds, dtype=np.int64)
-        pending = worlds
-        starts = np.empty((worlds.size, self.N), dtype=np.int64)
-        targets = np.empty((worlds.size, self.T), dtype=np.int64)
-        where = np.arange(worlds.size)
+        A = self._attempts_per_round
+        L = worlds.size
+        starts = np.empty((L, self.N), dtype=np.int64)
+        targets = np.empty((L, self.T), dtype=np.int64)
+        pending = np.arange(L)
         first = 0
         while pending.size:
             if first >= _MAX_PLACEMENT_ATTEMPTS:  # pragma: no cover - ruled out at construction
-                raise RuntimeError(f"placement failed {first} times for worlds {pending.tolist()}")
+                raise RuntimeError(f"placement failed {first} times for worlds {worlds[pending].tolist()}")
             attempts = np.arange(first, first + A, dtype=np.int64)
-            counter = (self.trial[pending][:, None] << 21) + attempts[None, :]  # attempts < 2**20
-            keys = _rng.hash_counter(self._world_keys[pending][:, None], counter)
+            counter = (trials[pending][:, None] << 21) + attempts[None, :]  # attempts < 2**20
+            keys = _rng.hash_counter(self._world_keys[worlds[pending]][:, None], counter)
             st, tg, ok = self._draw_agents(keys.reshape(-1))
             ok = ok.reshape(-1, A)
             found = ok.any(axis=1)
             pick = (np.arange(pending.size) * A + ok.argmax(axis=1))[found]
-            starts[where[found]] = st[pick]
-            targets[where[found]] = tg[pick]
-            pending, where = pending[~found], where[~found]
+            starts[pending[found]] = st[pick]
+            targets[pending[found]] = tg[pick]
+            pending = pending[~found]
             first += A
-        mine_keys = _rng.hash_counter(self._world_keys[worlds], (self.trial[worlds] << 21) + _MINE_STREAM)
+        mine_keys = _rng.hash_counter(self._world_keys[worlds], (trials << 21) + _MINE_STREAM)
         mines = self._draw_mines(mine_keys, np.concatenate([starts, targets], axis=1))
-        self._set_layout(worlds, mines % S, mines // S, starts % S, starts // S, targets % S, targets // S)
+        return mines, starts, targets
+
+    def _place(self, worlds: np.ndarray) -> None:
+        """Lay out the given worlds' current trial (see :meth:`_generate`).
+
+        Layouts are generated ahead, ``_depth`` trials per world at a time, and refills are batched over
+        every world whose stock runs low, so that the per-call overhead is paid rarely. Since a layout
+        is a pure function of (seed, world, trial), the refill schedule never changes a result.
+        """
+        S, depth = self.S, self._depth
+        worlds = np.asarray(worlds, dtype=np.int64)
+        offset = self.trial[worlds] - self._stock_first[worlds]
+        missing = (self._stock_first[worlds] < 0) | (offset < 0) | (offset >= depth)
+        if missing.any():
+            upcoming = self.trial + 1  # worlds mid-trial need their next trial first
+            upcoming[worlds] = self.trial[worlds]
+            low = (self._stock_first < 0) | (self._stock_first + depth - upcoming <= depth // 2)
+            low[worlds[missing]] = True
+            refill = np.flatnonzero(low)
+            first = upcoming[refill]
+            pair_w = np.repeat(refill, depth)
+            pair_t = (first[:, None] + np.arange(depth)[None, :]).reshape(-1)
+            mines, starts, targets = self._generate(pair_w, pair_t)
+            self._stock_mines[refill] = mines.reshape(refill.size, depth, -1)
+            self._stock_starts[refill] = starts.reshape(refill.size, depth, -1)
+            self._stock_targets[refill] = targets.reshape(refill.size, depth, -1)
+            self._stock_first[refill] = first
+            offset = self.trial[worlds] - self._stock_first[worlds]
+        m = self._stock_mines[worlds, offset]
+        s0 = self._stock_starts[worlds, offset]
+        t0 = self._stock_targets[worlds, offset]
+        self._set_layout(worlds, m % S, m // S, s0 % S, s0 // S, t0 % S, t0 // S)
 
     def _set_layout(self, w: np.ndarray, mx: np.ndarray, my: np.ndarray, sx: np.ndarray, sy: np.ndarray,
                     tx: np.ndarray, ty: np.ndarray) -> None:
@@ -214,20 +255,25 @@ class MinefieldCore:
         base = self._world_base[w][:, None]
         mine_cells = base + (my + R) * P + (mx + R)
         self._grid_flat[mine_cells[mx >= 0]] = _WALL  # x = -1 marks a hand-drawn layout's unused mine
-        self._grid_flat[base + (sy + R) * P + (sx + R)] = _AGENT
+        starts = base + (sy + R) * P + (sx + R)
+        self._grid_flat[starts] = _AGENT
+        self._cells[w] = starts
+        own_x, own_y = tx[:, self.agent_target], ty[:, self.agent_target]
+        self.own_target_x[w], self.own_target_y[w] = own_x, own_y
+        self._own_target_cell[w] = base + (own_y + R) * P + (own_x + R)
         self.active[w] = True
         self.outcome[w] = ON_FIELD
         self.last_dir[w] = -1
-        dx = tx[:, self.agent_target] - sx
-        dy = ty[:, self.agent_target] - sy
-        bearing = np.degrees(np.arctan2(dx, dy))  # clockwise from north
-        self.heading[w] = np.rint(bearing / 45.0).astype(np.int64) % 8
+        if self.config.actions == "turn5":
+            bearing = np.degrees(np.arctan2(own_x - sx, own_y - sy))  # clockwise from north
+            self.heading[w] = np.rint(bearing / 45.0).astype(np.int64) % 8
         self.t[w] = 0
 
     def _set_seed(self, seed: int | None) -> None:
         self.seed = _rng.seed_to_int(seed)
         worlds = np.arange(self.n_worlds, dtype=np.int64)
         self._world_keys = _rng.hash_keys(self.seed, worlds, _rng.STREAM_PLACEMENT)
+        self._stock_first[:] = -1  # layouts generated ahead belong to the old seed
 
     def reset(self, seed: int | None = None) -> None:
         """Start trial 0 of every world; ``seed`` (None keeps the current one) keys every world's draws."""
@@ -264,9 +310,9 @@ class MinefieldCore:
     # ------------------------------------------------------------------ sensing
     def flat_cells(self) -> np.ndarray:
         """(K, N) index of every agent's cell in the flattened padded grid."""
-        return self._world_base[:, None] + (self.y + self.R) * self.P + (self.x + self.R)
+        return self._cell_base + self.y * self.P + self.x
 
-    def sonar(self, worlds: np.ndarray | None = None) -> np.ndarray:
+    def sonar(self, worlds: np.ndarray | None = None, cells: np.ndarray | None = None) -> np.ndarray:
         """(16, K', N) float32: 1/r to the first obstacle on each of the 8 rays, then to the first agent.
 
         Ray order follows the direction numbering; r counts cells along the ray (1 = the adjacent
@@ -274,8 +320,9 @@ class MinefieldCore:
         field's edge; agents are the other agents still on the field. Rays come first so that the
         reductions run over the leading axis.
         """
-        cells = self.flat_cells() if worlds is None else self.flat_cells()[worlds]
-        codes = self._grid_flat[self._probe_t + cells[None, None]]  # (R, 8, K', N)
+        if cells is None:
+            cells = self.flat_cells() if worlds is None else self.flat_cells()[worlds]
+        codes = self._grid_flat[self._probe + cells.reshape(1, -1)].reshape((self.R, 8) + cells.shape)
         out = np.empty((16,) + cells.shape, dtype=np.float32)
         np.max((codes & _WALL) * self._inv_r, axis=0, out=out[:8])
         np.max((codes >> 1) * self._inv_r, axis=0, out=out[8:])
@@ -285,9 +332,9 @@ class MinefieldCore:
     def step(self, actions: np.ndarray) -> StepResult:
         """Advance every world one step with ``actions`` (K, N); agents off the field ignore theirs."""
         c = self.config
-        K, N, S = self.n_worlds, self.N, self.S
+        K, N, S, P = self.n_worlds, self.N, self.S, self.P
         actions = np.asarray(actions).reshape(K, N).astype(np.int64)
-        was_active = self.active.copy()
+        was_active = self.active
 
         # 1. move (simultaneously); off-field moves are not made
         if c.actions == "compass8":
@@ -301,24 +348,23 @@ class MinefieldCore:
             self.heading = np.where(was_active, direction, self.heading)
         nx = self.x + DX[direction]
         ny = self.y + DY[direction]
-        inside = (nx >= 0) & (nx < S) & (ny >= 0) & (ny < S)
+        inside = (nx.view(np.uint64) < S) & (ny.view(np.uint64) < S)  # -1 wraps to a huge value
         moves = inside & was_active
-        stopped = was_active & ~inside
-        old_cells = self.flat_cells()[was_active]
+        stopped = was_active ^ moves
+        old_cells = self._cells[was_active]
         self.x = np.where(moves, nx, self.x)
         self.y = np.where(moves, ny, self.y)
         self.last_dir = np.where(was_active, direction, self.last_dir)
-        cells = self.flat_cells()
+        cells = self._cell_base + self.y * P + self.x
+        self._cells = cells
 
         # 2. resolve: mine, then own target, then collisions among the rest
-        hit = was_active & ((self._grid_flat[cells] & _WALL) > 0)
-        own_tx = self.target_x[:, self.agent_target]
-        own_ty = self.target_y[:, self.agent_target]
-        arrived = was_active & ~hit & (self.x == own_tx) & (self.y == own_ty)
-        rest = was_active & ~hit & ~arrived
+        hit = was_active & (self._grid_flat[cells] & _WALL).view(bool)
+        arrived = was_active & (cells == self._own_target_cell) & ~hit
+        rest = was_active & ~(hit | arrived)
         collided = np.zeros((K, N), dtype=bool)
         if N > 1:
-            inner = (np.arange(K)[:, None] * (S * S) + self.y * S + self.x)[rest]
+            inner = cells[rest]
             ids = self._slot_ids[: inner.size]
             self._claim[inner] = ids
             clash = inner[self._claim[inner] != ids]
@@ -330,36 +376,33 @@ class MinefieldCore:
 
         # 3. outcomes, time limit
         self.t += 1
+        timed_out = still & (self.t >= c.max_steps)[:, None]
         out = np.zeros((K, N), dtype=np.int8)
         out[arrived] = ARRIVED
         out[hit] = HIT_MINE
         out[collided] = COLLISION
-        timed_out = still & (self.t >= c.max_steps)[:, None]
         out[timed_out] = TIMEOUT
-        self.outcome = np.where(was_active, out, self.outcome)
+        self.outcome += out  # agents on the field had outcome 0
         self.active = still & ~timed_out
         world_done = np.logical_not(self.active.any(axis=1))
 
         # 4. sonar against the agents still on the field (timed-out agents are read as present)
         self._grid_flat[old_cells] = 0
         self._grid_flat[cells[still]] = _AGENT
-        sonar = self.sonar()
+        sonar = self.sonar(cells=cells)
 
         # 5. shaped reward, eq. 11-13
-        dist = np.hypot(self.x[:, :, None] - self.target_x[:, None, :], self.y[:, :, None] - self.target_y[:, None, :])
-        near = dist.min(axis=2) / (S * np.sqrt(2.0))  # (K, N)
+        dx = self.x[:, :, None] - self.target_x[:, None, :]
+        dy = self.y[:, :, None] - self.target_y[:, None, :]
+        near = np.sqrt((dx * dx + dy * dy).min(axis=2))  # (K, N) distance to the nearest target
         n_on = np.maximum(still.sum(axis=1), 1)
-        r_range = -c.lambda_ * (near * still).sum(axis=1) / n_on  # (K,)
-        shaped = (
-            -c.turn_penalty * turn_steps / 4.0
-            - c.sigma * sonar.max(axis=0)
-            - c.stop_penalty * stopped
-            + r_range[:, None]
-        )
-        reward = np.where(still, shaped, 0.0)
+        r_range = self._range_coef * (near * still).sum(axis=1) / n_on  # (K,)
+        shaped = r_range[:, None] + self._turn_coef * turn_steps - c.sigma * sonar.max(axis=0)
+        if c.stop_penalty:
+            shaped -= c.stop_penalty * stopped
+        reward = np.where(still, shaped, 0.0).astype(np.float32)
         reward[arrived] = 1.0
         reward[hit | collided] = -1.0
         if timed_out.any():  # the survivors leave the field at the time limit
             self._grid_flat[cells[timed_out]] = 0
-        return StepResult(was_active, np.where(was_active, out, 0).astype(np.int8), world_done,
-                          reward.astype(np.float32), still, sonar)
+        return StepResult(was_active, out, world_done, reward, still, sonar)

@@ -115,8 +115,7 @@ class MinefieldSim:
                     reward = reward + np.where(gets, c.beta / np.maximum(1.0, d), 0.0).astype(np.float32)
             if c.deposit == "arrival":
                 w, k = np.nonzero(res.outcome == ARRIVED)
-                tgt = core.agent_target[k]
-                self.field.deposit(w, core.target_x[w, tgt], core.target_y[w, tgt])
+                self.field.deposit(w, core.own_target_x[w, k], core.own_target_y[w, k])
             else:
                 w, k = np.nonzero(res.otherwise)
                 self.field.deposit(w, core.x[w, k], core.y[w, k])
@@ -146,10 +145,9 @@ class MinefieldSim:
         n_w = x.shape[0]
         cols = np.empty((c.obs_dim, n_w, self.n_agents), dtype=np.float32)  # feature-major, transposed once
         cols[OBS_SONAR] = sonar
-        tgt = core.agent_target
         scale = 1.0 / (c.size - 1)
-        cols[16] = (core.target_x[sel][:, tgt] - x) * scale
-        cols[17] = (core.target_y[sel][:, tgt] - y) * scale
+        cols[16] = (core.own_target_x[sel] - x) * scale
+        cols[17] = (core.own_target_y[sel] - y) * scale
         has = self.att_has[sel]
         if self.field is not None and has.any():
             inv_r = 1.0 / c.sense_range

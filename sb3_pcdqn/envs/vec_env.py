@@ -11,7 +11,8 @@ Slot life cycle
       for a timeout, so SB3 bootstraps it), and Monitor-style ``"episode"`` and ``"is_success"``;
     - until its world's trial ends the slot is *padding*: its observation is all zeros, its action is
       ignored, its reward is 0 and every step returns ``done=True`` with ``infos[i]["padding"] = True``
-      (each padding step is a one-step terminal episode, so nothing bootstraps across trials);
+      and no ``terminal_observation`` (each padding step is a one-step terminal episode, so nothing
+      bootstraps across trials; SB3 then stores the next observation, which the done flag masks);
       ``padding_mask`` tells a learner which slots' next transitions are padding;
     - a world restarts when all its agents are done or at ``max_steps``; then every slot of it
       observes the first state of the next trial.
@@ -66,8 +67,6 @@ class MinefieldVecEnv(VecEnv):
         self._agent_return = np.zeros((K, N), dtype=np.float64)
         self._agent_length = np.zeros((K, N), dtype=np.int64)
         self._team_return = np.zeros(K, dtype=np.float64)
-        self._zero_obs = np.zeros(config.obs_dim, dtype=np.float32)
-        self._zero_obs.flags.writeable = False
         self.trials_done = 0
         self._t_start = time.time()
         self._seed_next = seed
@@ -116,11 +115,7 @@ class MinefieldVecEnv(VecEnv):
         self._agent_length += res.was_active
         self._team_return += reward.sum(axis=1)
 
-        pad = (~was_active).tolist()
-        zero = self._zero_obs
-        infos: list[dict[str, Any]] = [
-            {"padding": True, "terminal_observation": zero, "TimeLimit.truncated": False} if p else {} for p in pad
-        ]
+        infos: list[dict[str, Any]] = [{"padding": True} if p else {} for p in (~was_active).tolist()]
         if finished.size:
             now = round(time.time() - self._t_start, 6)
             rets = self._agent_return.reshape(n)[finished].tolist()
@@ -149,20 +144,21 @@ class MinefieldVecEnv(VecEnv):
         core = self.sim.core
         codes = core.outcome[worlds]  # (W, N), every agent has left the field
         counts = np.stack([(codes == k + 1).sum(axis=1) for k in range(4)], axis=1).tolist()
-        for j, w in enumerate(worlds.tolist()):
-            record = {
+        rows = zip(worlds.tolist(), core.trial[worlds].tolist(), core.t[worlds].tolist(), codes.tolist(),
+                   counts, self._team_return[worlds].tolist())
+        for w, trial, steps, outcome, count, team_return in rows:
+            infos[w * self.n_agents]["trial"] = {
                 "index": self.trials_done,
                 "world": w,
-                "world_trial": int(core.trial[w]),
-                "steps": int(core.t[w]),
-                "outcomes": tuple(OUTCOMES[c - 1] for c in codes[j].tolist()),
-                "arrived": counts[j][0],
-                "hit_mine": counts[j][1],
-                "collision": counts[j][2],
-                "timeout": counts[j][3],
-                "team_return": float(self._team_return[w]),
+                "world_trial": trial,
+                "steps": steps,
+                "outcomes": tuple([OUTCOMES[c - 1] for c in outcome]),
+                "arrived": count[0],
+                "hit_mine": count[1],
+                "collision": count[2],
+                "timeout": count[3],
+                "team_return": team_return,
             }
-            infos[w * self.n_agents]["trial"] = record
             self.trials_done += 1
 
     def close(self) -> None:
