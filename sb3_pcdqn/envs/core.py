@@ -12,7 +12,9 @@ Coordinates and directions
 Actions
     ``compass8``: action a moves one cell in direction a. ``turn5``: action a turns the heading by
     (a - 2) * 45 degrees (0 = -90, left; 4 = +90, right), then moves one cell along it. A turn5
-    agent starts facing the compass direction nearest to its target.
+    agent starts facing the compass direction nearest to its target. r_turn counts the 45-degree
+    steps between a move's direction and the last move's (none on the first move); a move blocked
+    by the edge still sets the direction. The agent sonar is not blocked by mines.
 
 One step, for every world at once
     1. every agent on the field moves; a move that would leave the field is not made (the agent
@@ -344,7 +346,7 @@ class MinefieldCore:
             turn_steps = np.where(prev >= 0, np.minimum(diff, 8 - diff), 0)
         else:
             direction = (self.heading + actions - 2) % 8
-            turn_steps = np.abs(actions - 2)
+            turn_steps = np.where(self.last_dir >= 0, np.abs(actions - 2), 0)  # no last move: no turn
             self.heading = np.where(was_active, direction, self.heading)
         nx = self.x + DX[direction]
         ny = self.y + DY[direction]

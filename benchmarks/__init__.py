@@ -1,0 +1,1 @@
+"""Benchmarks of sb3_pcdqn, run with ``python -m benchmarks NAME [options]`` (see ``benchmarks/README.md``)."""

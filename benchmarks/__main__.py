@@ -1,0 +1,50 @@
+"""``python -m benchmarks NAME [options]``: run one benchmark; ``python -m benchmarks NAME --help`` lists its options.
+
+A benchmark is a module with ``add_arguments(parser)`` and ``run(args) -> dict``: ``run`` prints its
+table, and this dispatcher prints the returned dict (plus ``benchmark`` and ``machine``) as the last
+line of stdout. Register a new one with one line in :data:`BENCHMARKS`.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Single-threaded numbers: pin the BLAS / OpenMP pools before numpy (or torch) is first imported.
+for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
+
+#: benchmark name -> module implementing it (imported only when that benchmark runs).
+BENCHMARKS: dict[str, str] = {
+    "env": "benchmarks.env",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Dispatch ``argv`` (default ``sys.argv[1:]``) to one benchmark; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else argv
+    known = ", ".join(BENCHMARKS)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(f"usage: python -m benchmarks NAME [options]  (NAME one of: {known}; NAME --help for options)")
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in BENCHMARKS:
+        print(f"unknown benchmark {name!r}; known benchmarks: {known}", file=sys.stderr)
+        return 2
+
+    from benchmarks._common import emit_json, machine_info
+
+    module = importlib.import_module(BENCHMARKS[name])
+    summary = (module.__doc__ or "").strip().split("\n")[0]
+    parser = argparse.ArgumentParser(prog=f"python -m benchmarks {name}", description=summary)
+    module.add_arguments(parser)
+    result = module.run(parser.parse_args(rest))
+    emit_json({"benchmark": name, **result, "machine": machine_info()})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

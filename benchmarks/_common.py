@@ -1,0 +1,109 @@
+"""Helpers every benchmark shares: timing, the human-readable table, the JSON line and machine info.
+
+Output convention: a benchmark prints its table (and any notes) to stdout, and the last line of
+stdout is exactly one JSON object, written by :func:`emit_json`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+
+def add_timing_arguments(parser: argparse.ArgumentParser, seconds: float = 3.0, repeats: int = 3) -> None:
+    """Add ``--seconds`` (wall time per repeat) and ``--repeats`` (median taken over them) to ``parser``."""
+    parser.add_argument("--seconds", type=float, default=seconds, help=f"wall time per repeat (default {seconds})")
+    parser.add_argument("--repeats", type=int, default=repeats, help=f"repeats, median taken (default {repeats})")
+
+
+def measure(fn: Callable[[], float], seconds: float, repeats: int, warmup: float | None = None) -> float:
+    """Median rate of ``fn`` in units per second.
+
+    Each call of ``fn`` does some work and returns how many units it did (e.g. agent-steps). ``fn`` is
+    first called for ``warmup`` seconds untimed (default: a quarter of ``seconds``, at most 1 s), then
+    for ``seconds`` of wall time ``repeats`` times; the median of (units done) / (time taken) is returned.
+
+    :param fn: one unit of work; returns the units it did.
+    :param seconds: wall time of one repeat (each repeat calls ``fn`` at least once).
+    :param repeats: how many repeats the median is taken over.
+    :param warmup: untimed seconds before the first repeat.
+    """
+    if seconds <= 0 or repeats < 1:
+        raise ValueError(f"need seconds > 0 and repeats >= 1, got seconds={seconds}, repeats={repeats}")
+    _rate(fn, min(seconds / 4, 1.0) if warmup is None else warmup)
+    return statistics.median(_rate(fn, seconds) for _ in range(repeats))
+
+
+def _rate(fn: Callable[[], float], seconds: float) -> float:
+    """Units per second of ``fn`` called back to back for at least ``seconds`` (and at least once)."""
+    units = 0.0
+    start = time.perf_counter()
+    deadline = start + seconds
+    while True:
+        units += fn()
+        now = time.perf_counter()
+        if now >= deadline:
+            return units / (now - start)
+
+
+def print_table(rows: Sequence[Mapping[str, Any]]) -> None:
+    """Print ``rows`` (dicts sharing the first row's keys) as an aligned table; None prints as ``-``."""
+    if not rows:
+        return
+    headers = list(rows[0])
+    cells = [[_cell(row.get(h)) for h in headers] for row in rows]
+    numeric = [all(isinstance(row.get(h), (int, float)) or row.get(h) is None for row in rows) for h in headers]
+    widths = [max(len(h), *(len(line[j]) for line in cells)) for j, h in enumerate(headers)]
+
+    def line(values: Sequence[str]) -> str:
+        return "  ".join(v.rjust(w) if r else v.ljust(w) for v, w, r in zip(values, widths, numeric)).rstrip()
+
+    print(line(headers))
+    print(line(["-" * w for w in widths]))
+    for values in cells:
+        print(line(values))
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if isinstance(value, int):
+        return f"{value:,}"
+    if isinstance(value, float):
+        return f"{value:,.0f}" if abs(value) >= 100 else f"{value:.3g}"
+    return str(value)
+
+
+def emit_json(result: Mapping[str, Any]) -> None:
+    """Print ``result`` as one JSON object on one line (the last line of a benchmark's stdout)."""
+    sys.stdout.flush()
+    print(json.dumps(result, default=_jsonable), flush=True)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def machine_info() -> dict[str, Any]:
+    """Where the numbers came from: interpreter, numpy, platform and CPU count."""
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "threads": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
+    }
