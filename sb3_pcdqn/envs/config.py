@@ -121,16 +121,16 @@ class MinefieldConfig:
         _int_in("min_start_distance", self.min_start_distance, 0, self.size - 1, "0..size-1")
         _choice("id_encoding", self.id_encoding, ID_ENCODINGS)
         cells = self.size * self.size
+        if self.n_agents + self.n_targets > cells:
+            raise ValueError(
+                f"n_agents={self.n_agents} and n_targets={self.n_targets} cannot fit: a {self.size}x{self.size} "
+                f"field has {cells} cells and needs n_agents + n_targets <= {cells}"
+            )
         free = cells - self.n_agents - self.n_targets
         if self.n_mines > free:
             raise ValueError(
                 f"n_mines={self.n_mines} cannot fit: a {self.size}x{self.size} field with "
-                f"{self.n_agents} agents and {self.n_targets} targets holds at most {max(free, 0)} mines"
-            )
-        if self.n_agents + self.n_targets > cells:
-            raise ValueError(
-                f"n_agents={self.n_agents} cannot fit: a {self.size}x{self.size} field holds at most "
-                f"{cells - self.n_targets} agents beside {self.n_targets} targets"
+                f"{self.n_agents} agents and {self.n_targets} targets holds at most {free} mines"
             )
         _real_in("turn_penalty", self.turn_penalty, 0.0, math.inf, "[0, inf)")
         _real_in("stop_penalty", self.stop_penalty, 0.0, math.inf, "[0, inf)")

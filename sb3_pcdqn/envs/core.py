@@ -74,10 +74,11 @@ class MinefieldCore:
     """K minefield worlds with N agents each, stepped together.
 
     State (all public, read-only for users): ``x``, ``y`` (K, N) agent cells; ``target_x``,
-    ``target_y`` (K, T); ``own_target_x``, ``own_target_y`` (K, N) each agent's own target; ``mine_x``, ``mine_y`` (K, M); ``active`` (K, N) on the field;
-    ``outcome`` (K, N) code of the current trial (0 while on the field); ``last_dir`` (K, N) last
-    move direction (-1 before the first move); ``heading`` (K, N) turn5 heading; ``t`` (K,) steps
-    taken in the current trial; ``trial`` (K,) trials started per world.
+    ``target_y`` (K, T); ``own_target_x``, ``own_target_y`` (K, N) each agent's own target;
+    ``mine_x``, ``mine_y`` (K, M); ``active`` (K, N) on the field; ``outcome`` (K, N) code of the
+    current trial (0 while on the field); ``last_dir`` (K, N) last move direction (-1 before the
+    first move); ``heading`` (K, N) turn5 heading; ``t`` (K,) steps taken in the current trial;
+    ``trial`` (K,) trials started per world.
     """
 
     def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | None = None) -> None:

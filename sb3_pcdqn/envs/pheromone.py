@@ -1,6 +1,7 @@
 """The digital pheromone medium (paper section 3.2, eq. 6-10), batched over K worlds.
 
-``eps`` has shape (K, size, size): one node per cell, indexed ``eps[world, y, x]``.
+``eps`` has shape (K, size, size): one node per cell, indexed ``eps[world, y, x]``; it is a read-only
+view (write levels by hand with :meth:`PheromoneField.set_levels`).
 
 One update, :meth:`PheromoneField.step`, turns eps(t) into eps(t+1); both branches read eps(t):
 
@@ -18,6 +19,8 @@ with probability D(d_ij) * eps_j / sum over candidates (eq. 6).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +76,9 @@ class PheromoneField:
         # padded by R nodes of eps_min (never candidates); eps is the interior view
         self._pad = np.full((K, P, P), self.eps_min, dtype=np.float64)
         self._pad_flat = self._pad.reshape(-1)
-        self.eps = self._pad[:, R : R + S, R : R + S]
+        self._eps = self._pad[:, R : R + S, R : R + S]
+        self.eps = self._pad[:, R : R + S, R : R + S]  # the public, read-only view
+        self.eps.flags.writeable = False
         self._nb = np.empty((K, S, S), dtype=np.float64)
         self._world_base = (np.arange(K) * P * P).astype(np.int64)
         # candidate disc, ordered by (dy, dx) so that argmax's first hit is the lowest (y, x)
@@ -90,10 +95,19 @@ class PheromoneField:
         self._rng = np.random.default_rng(seed)
 
     # ------------------------------------------------------------------ updates
+    def set_levels(self, index: Any, values: Any) -> None:
+        """Write levels by hand: ``set_levels(np.s_[w, y, x], v)`` does ``eps[w, y, x] = v``.
+
+        ``eps`` itself is read-only, so that every write goes through here and the field knows which
+        worlds hold pheromone (worlds at eps_min everywhere are skipped by :meth:`step`).
+        """
+        self._eps[index] = values
+        self._live = np.logical_or((self._eps > self.eps_min).any(axis=(1, 2)), not self._uniform_fixed)
+
     def reset(self, worlds: np.ndarray | None = None) -> None:
         """Set the given worlds' fields (all when None) to eps_min everywhere and drop pending deposits there."""
         sel = slice(None) if worlds is None else np.asarray(worlds)
-        self.eps[sel] = self.eps_min
+        self._eps[sel] = self.eps_min
         self._live[sel] = not self._uniform_fixed
         if worlds is None:
             self._pending.clear()
@@ -120,17 +134,18 @@ class PheromoneField:
             self._pending = []
         else:
             dw = dy = dx = np.zeros(0, dtype=np.int64)
-        deposited = self.eps[dw, dy, dx] + self.eps_0  # eq. 10 reads eps(t)
+        eps = self._eps
+        deposited = eps[dw, dy, dx] + self.eps_0  # eq. 10 reads eps(t)
         live = np.flatnonzero(self._live)
         if live.size == 0:
             return
         if live.size == self.n_worlds:
-            self._evaporate(self.eps, self._nb)
+            self._evaporate(eps, self._nb)
         else:
-            field = self.eps[live]
+            field = eps[live]
             self._evaporate(field, np.empty_like(field))
-            self.eps[live] = field
-        self.eps[dw, dy, dx] = np.minimum(deposited, self.eps_max)
+            eps[live] = field
+        eps[dw, dy, dx] = np.minimum(deposited, self.eps_max)
 
     def _evaporate(self, eps: np.ndarray, nb: np.ndarray) -> None:
         """In place on ``eps`` (n, S, S): eq. 9 then clipping; ``nb`` is scratch of the same shape."""
@@ -193,6 +208,6 @@ class PheromoneField:
         out: dict[tuple[int, int], float] = {}
         for dx, dy, dval in zip(self._disc_dx, self._disc_dy, self._disc_d):
             jx, jy = x + int(dx), y + int(dy)
-            if 0 <= jx < self.size and 0 <= jy < self.size and self.eps[world, jy, jx] > self.eps_min:
-                out[(jx, jy)] = float(dval * self.eps[world, jy, jx])
+            if 0 <= jx < self.size and 0 <= jy < self.size and self._eps[world, jy, jx] > self.eps_min:
+                out[(jx, jy)] = float(dval * self._eps[world, jy, jx])
         return out
