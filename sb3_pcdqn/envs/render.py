@@ -24,13 +24,14 @@ _AGENTS = np.array(
 def render_world(sim: MinefieldSim, world: int = 0, cell: int = 16) -> np.ndarray:
     """(size * cell, size * cell, 3) uint8 image of ``world``, north up.
 
-    Pheromone shades the background blue in proportion to eps / eps_max; mines are dark squares,
-    targets green rings, agents on the field coloured discs (agent i gets colour i mod 8).
+    Pheromone shades the background blue by sqrt(eps / eps_max); mines are dark squares, agents on
+    the field coloured discs (agent i gets colour i mod 8), targets rings: green for a shared target,
+    else in the colour of the first agent heading for it.
     """
     core, S = sim.core, sim.config.size
     level = np.zeros((S, S))
     if sim.field is not None:
-        level = np.clip(sim.field.eps[world] / sim.config.eps_max, 0.0, 1.0)
+        level = np.sqrt(np.clip(sim.field.eps[world] / sim.config.eps_max, 0.0, 1.0))  # faint traces show
     rgb = _BACKGROUND[None, None] * (1 - level[..., None]) + _PHEROMONE[None, None] * level[..., None]
     img = np.repeat(np.repeat(rgb[::-1], cell, axis=0), cell, axis=1).astype(np.uint8)  # row 0 = north
     img[::cell, :] = _GRID
@@ -48,8 +49,9 @@ def render_world(sim: MinefieldSim, world: int = 0, cell: int = 16) -> np.ndarra
     for x, y in zip(core.mine_x[world].tolist(), core.mine_y[world].tolist()):
         if x >= 0:
             paint(x, y, square, _MINE)
-    for x, y in zip(core.target_x[world].tolist(), core.target_y[world].tolist()):
-        paint(x, y, ring, _TARGET)
+    several = core.T > 1  # one target per group: ring in the colour of agent j (target j's first agent)
+    for j, (x, y) in enumerate(zip(core.target_x[world].tolist(), core.target_y[world].tolist())):
+        paint(x, y, ring, _AGENTS[j % len(_AGENTS)] if several else _TARGET)
     for k in np.flatnonzero(core.active[world]).tolist():
         paint(int(core.x[world, k]), int(core.y[world, k]), disc, _AGENTS[k % len(_AGENTS)])
     return img
