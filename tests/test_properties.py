@@ -160,7 +160,7 @@ def test_vec_env_run_invariants(knobs: dict[str, Any], n_worlds: int, seed: int,
             if info.get("padding"):
                 assert padding_before[i], i
                 assert rewards[i] == 0.0, (i, rewards[i])
-                assert dones[i]
+                assert dones[i] == (w in ended), i  # padding ends (done) with its world's trial
                 assert "outcome" not in info
                 if "terminal_observation" in info:  # optional for padding; zeros when given
                     assert not np.any(info["terminal_observation"]), i

@@ -67,7 +67,7 @@ def test_done_slot_then_padding_then_restart() -> None:
         assert (core.x[0, 0], core.y[0, 0]) == (2, 1)
         assert infos[0]["padding"] is True and infos[0].get("TimeLimit.truncated", False) is False
         assert "outcome" not in infos[0] and "trial" not in infos[0]
-        assert dones.tolist() == [True, False]
+        assert dones.tolist() == [False, False]  # padding: done only when the trial ends
         assert rewards[0] == 0.0 and not obs[0].any()
         assert (core.x[0, 1], core.y[0, 1]) == (5, 1 + t)
 
@@ -151,7 +151,8 @@ def test_random_play_bookkeeping() -> None:
             if i % N:
                 assert "trial" not in info  # only the world's first slot carries the record
             if padded_before[i]:
-                assert info.get("padding") is True and dones[i] and rewards[i] == 0.0
+                assert info.get("padding") is True and rewards[i] == 0.0
+                assert dones[i] == (w in ended_worlds)  # the padding pseudo-episode ends with the trial
                 assert info.get("TimeLimit.truncated", False) is False and "outcome" not in info
                 if w not in ended_worlds:
                     assert not obs[i].any()

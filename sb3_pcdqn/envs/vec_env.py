@@ -10,10 +10,12 @@ Slot life cycle
       ``"arrived"``, ``"hit_mine"``, ``"collision"``, ``"timeout"``), ``"TimeLimit.truncated"`` (True
       for a timeout, so SB3 bootstraps it), and Monitor-style ``"episode"`` and ``"is_success"``;
     - until its world's trial ends the slot is *padding*: its observation is all zeros, its action is
-      ignored, its reward is 0 and every step returns ``done=True`` with ``infos[i]["padding"] = True``
-      and no ``terminal_observation`` (each padding step is a one-step terminal episode, so nothing
-      bootstraps across trials; SB3 then stores the next observation, which the done flag masks);
-      ``padding_mask`` tells a learner which slots' next transitions are padding;
+      ignored, its reward is 0 and ``infos[i]["padding"] = True``; padding steps return
+      ``done=False``, except the last one (the step its world's trial ends), which returns
+      ``done=True`` with an all-zero ``terminal_observation``. So the padding stretch is one
+      zero-reward pseudo-episode ending in a terminal state, nothing bootstraps across trials, and
+      SB3 counts at most two episodes per slot and trial. ``padding_mask`` tells a learner which
+      slots' next transitions are padding (PCDQN never stores them);
     - a world restarts when all its agents are done or at ``max_steps``; then every slot of it
       observes the first state of the next trial.
 
@@ -67,6 +69,8 @@ class MinefieldVecEnv(VecEnv):
         self._agent_return = np.zeros((K, N), dtype=np.float64)
         self._agent_length = np.zeros((K, N), dtype=np.int64)
         self._team_return = np.zeros(K, dtype=np.float64)
+        self._zero_obs = np.zeros(config.obs_dim, dtype=np.float32)
+        self._zero_obs.flags.writeable = False
         self.trials_done = 0
         self._t_start = time.time()
         self._seed_next = seed
@@ -136,8 +140,13 @@ class MinefieldVecEnv(VecEnv):
             self._agent_return[ended] = 0.0
             self._agent_length[ended] = 0
             self._team_return[ended] = 0.0
-        dones = ~was_active
+        dones = np.zeros(n, dtype=bool)
         dones[finished] = True
+        if ended.size:  # padding slots end their pseudo-episode with the trial
+            slots = (ended[:, None] * N + np.arange(N))[~res.was_active[ended]]
+            dones[slots] = True
+            for slot in slots.tolist():
+                infos[slot]["terminal_observation"] = self._zero_obs
         return obs, reward_flat, dones, infos
 
     def _record_trials(self, worlds: np.ndarray, infos: list[dict[str, Any]]) -> None:
