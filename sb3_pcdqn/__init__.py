@@ -1,5 +1,6 @@
 """sb3-pcdqn: Pheromone Collaborative DQN for multiagent minefield navigation, as a Stable-Baselines3 plugin."""
 
+from sb3_pcdqn.dqn import PCDQN, DuelingDQNPolicy, PrioritizedReplayBuffer
 from sb3_pcdqn.envs import (
     MinefieldConfig,
     MinefieldParallelEnv,
@@ -12,6 +13,9 @@ from sb3_pcdqn.envs import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "PCDQN",
+    "DuelingDQNPolicy",
+    "PrioritizedReplayBuffer",
     "MinefieldConfig",
     "MinefieldParallelEnv",
     "MinefieldVecEnv",

@@ -1,0 +1,7 @@
+"""PCDQN: dueling heads, double-DQN targets and prioritized replay on SB3's DQN."""
+
+from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, SumTree
+from sb3_pcdqn.dqn.pcdqn import PCDQN
+from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
+
+__all__ = ["PCDQN", "DuelingDQNPolicy", "PrioritizedReplayBuffer", "SumTree"]

@@ -1,0 +1,373 @@
+"""Flat replay storage with proportional prioritized replay (Schaul et al. 2016) and n-step returns.
+
+Transitions from every VecEnv slot are stored flat, one row each, in arrival order; ``buffer_size``
+counts transitions (not steps x slots). Padding transitions (``infos[i]["padding"]``) are never stored.
+
+Prioritized mode (the proportional variant):
+
+- priority p_i = (|delta_i| + prio_eps) ** alpha; a new transition gets the running max priority;
+- sampling P(i) = p_i / sum_k p_k, stratified: draw j of a batch of B falls in the j-th of B equal
+  segments of the cumulative sum (Schaul et al., appendix B.2.1);
+- importance weights w_i = (N * P(i)) ** -beta, divided by the batch's largest weight;
+- one sum tree in a single numpy array; updates and searches walk its levels for the whole batch at
+  once (a Python loop over the ~log2(capacity) levels, never over the batch).
+
+Uniform mode (``prioritized=False``) samples uniformly with weights 1 on the same layout, so plain DQN
+and PCDQN differ only in what the flags switch.
+
+n-step returns (``n_steps > 1``) are folded at insertion, per slot: a row holds the first state and
+action, R = sum_{i<k} gamma^i r_i over the k <= n rewards up to the episode's end, the state after
+them, whether that state is terminal (a timeout is not: it bootstraps) and the bootstrap discount
+gamma^k. The learner's target is ``R + discount * (1 - done) * Q(next)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+class PrioritizedReplayBufferSamples(NamedTuple):
+    """A sampled batch: SB3's ``ReplayBufferSamples`` fields plus IS ``weights`` and buffer ``indices``."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    next_observations: th.Tensor
+    dones: th.Tensor
+    rewards: th.Tensor
+    discounts: th.Tensor
+    weights: th.Tensor
+    indices: np.ndarray
+
+
+class SumTree:
+    """A binary sum tree over ``capacity`` leaves in one float64 array, vectorised over batches.
+
+    Heap layout: node k has children 2k and 2k + 1; leaf i is node ``leaf0 + i`` where ``leaf0`` is
+    the smallest power of two >= capacity. Only the levels from the leaves up to the *top level*
+    (nodes ``top .. 2 top - 1``, at most 8192 of them) are kept: a search starts with one binary search
+    over the top level's running sum, then walks down the remaining levels, so the batch is searched
+    in about ``log2(leaf0 / top) + 3`` array operations. Parents are recomputed from their children
+    on every update (never adjusted by differences), so sums do not drift.
+    """
+
+    TOP_LEVEL_MAX = 8192
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self.capacity = int(capacity)
+        self.leaf0 = 1 << (self.capacity - 1).bit_length()
+        self.top = min(self.leaf0, self.TOP_LEVEL_MAX)
+        self.levels_below_top = (self.leaf0 // self.top).bit_length() - 1
+        self.nodes = np.zeros(2 * self.leaf0, dtype=np.float64)
+        self._prefix: np.ndarray | None = None  # running sum over the top level, rebuilt lazily
+
+    def _top_prefix(self) -> np.ndarray:
+        if self._prefix is None:
+            self._prefix = np.cumsum(self.nodes[self.top : 2 * self.top])
+        return self._prefix
+
+    @property
+    def total(self) -> float:
+        """Sum of all leaves."""
+        return float(self._top_prefix()[-1])
+
+    def get(self, indices: np.ndarray) -> np.ndarray:
+        return self.nodes[self.leaf0 + np.asarray(indices)]
+
+    def update(self, indices: np.ndarray, values: np.ndarray) -> None:
+        """Set leaves ``indices`` to ``values`` (for a repeated index the last write wins)."""
+        node = self.leaf0 + np.asarray(indices, dtype=np.int64)
+        nodes = self.nodes
+        nodes[node] = values
+        for _ in range(self.levels_below_top):
+            node >>= 1
+            nodes[node] = nodes[2 * node] + nodes[2 * node + 1]
+        self._prefix = None
+
+    def update_range(self, start: int, values: np.ndarray) -> None:
+        """Set the leaves ``start, start + 1, ...`` (no wrap-around) to ``values``, with slices."""
+        lo = self.leaf0 + int(start)
+        hi = lo + len(values)  # exclusive
+        if hi - lo == 0:
+            return
+        nodes = self.nodes
+        nodes[lo:hi] = values
+        for _ in range(self.levels_below_top):
+            lo, hi = lo >> 1, ((hi - 1) >> 1) + 1
+            nodes[lo:hi] = nodes[2 * lo : 2 * hi : 2] + nodes[2 * lo + 1 : 2 * hi : 2]
+        self._prefix = None
+
+    def find(self, mass: np.ndarray) -> np.ndarray:
+        """Leaf index i for each ``mass`` u in [0, total): prefix(i) <= u < prefix(i) + p_i."""
+        prefix = self._top_prefix()
+        u = np.array(mass, dtype=np.float64, copy=True)
+        first = np.minimum(np.searchsorted(prefix, u, side="right"), self.top - 1)
+        u -= prefix[first] - self.nodes[self.top + first]  # mass left inside the chosen top node
+        node = self.top + first
+        nodes = self.nodes
+        for _ in range(self.levels_below_top):
+            left = 2 * node
+            left_sum = nodes[left]
+            right = u >= left_sum
+            u -= left_sum * right
+            node = left + right
+        return node - self.leaf0
+
+
+class PrioritizedReplayBuffer(ReplayBuffer):
+    """Flat, vectorised replay buffer; proportional PER when ``prioritized`` (see the module docstring).
+
+    :param buffer_size: capacity in transitions.
+    :param observation_space: observation space.
+    :param action_space: action space (``Discrete``).
+    :param device: torch device of sampled batches.
+    :param n_envs: number of VecEnv slots feeding the buffer.
+    :param optimize_memory_usage: not supported (must be False).
+    :param handle_timeout_termination: treat ``TimeLimit.truncated`` as non-terminal (bootstrap).
+    :param prioritized: proportional prioritized sampling; False samples uniformly with weights 1.
+    :param alpha: priority exponent (0 = uniform).
+    :param prio_eps: added to |delta| so that no transition has priority 0.
+    :param n_steps: n of the n-step return.
+    :param gamma: discount factor used for n-step returns and bootstrap discounts.
+    :param seed: seeds the buffer's sampling generator (see :meth:`seed`).
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        prioritized: bool = True,
+        alpha: float = 0.6,
+        prio_eps: float = 1e-6,
+        n_steps: int = 1,
+        gamma: float = 0.99,
+        seed: int | None = None,
+    ) -> None:
+        BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        if optimize_memory_usage:
+            raise ValueError("optimize_memory_usage is not supported by PrioritizedReplayBuffer; use False")
+        if not isinstance(action_space, spaces.Discrete):
+            raise ValueError(f"PrioritizedReplayBuffer needs a Discrete action space, got {action_space}")
+        if not alpha >= 0.0:
+            raise ValueError(f"alpha must be >= 0, got {alpha!r}")
+        if not prio_eps > 0.0:
+            raise ValueError(f"prio_eps must be > 0, got {prio_eps!r}")
+        if int(n_steps) != n_steps or n_steps < 1:
+            raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        self.buffer_size = int(buffer_size)
+        self.optimize_memory_usage = False
+        self.handle_timeout_termination = handle_timeout_termination
+        self.prioritized, self.alpha, self.prio_eps = bool(prioritized), float(alpha), float(prio_eps)
+        self.n_steps, self.gamma = int(n_steps), float(gamma)
+        C, obs_shape = self.buffer_size, self.obs_shape
+        self.observations = np.zeros((C, *obs_shape), dtype=observation_space.dtype)
+        self.next_observations = np.zeros((C, *obs_shape), dtype=observation_space.dtype)
+        self.actions = np.zeros((C, 1), dtype=np.int64)
+        self.rewards = np.zeros(C, dtype=np.float32)
+        self.dones = np.zeros(C, dtype=np.float32)  # terminal (not timed out)
+        self.discounts = np.zeros(C, dtype=np.float32)
+        self.timeouts = np.zeros(C, dtype=np.float32)  # kept for SB3 compatibility; folded into dones
+        self.tree = SumTree(C) if self.prioritized else None
+        self.max_priority = 1.0
+        self.rng = np.random.default_rng(seed)
+        self._pending = _NStepFolder(self.n_steps, self.gamma, n_envs, obs_shape, observation_space.dtype)
+
+    def seed(self, seed: int | None) -> None:
+        """Reseed the sampling generator (PCDQN calls this with the model's seed)."""
+        self.rng = np.random.default_rng(seed)
+
+    def size(self) -> int:
+        return self.buffer_size if self.full else self.pos
+
+    def reset(self) -> None:
+        super().reset()
+        if self.tree is not None:
+            self.tree = SumTree(self.buffer_size)
+        self.max_priority = 1.0
+        self._pending.clear()
+
+    # ------------------------------------------------------------------ storing
+    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
+            done: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """Store one VecEnv step (SB3's signature): padding rows dropped, timeouts bootstrap, n-step folded."""
+        n = self.n_envs
+        real = np.ones(n, dtype=bool)
+        timeout = np.zeros(n, dtype=bool)
+        for i, info in enumerate(infos):
+            if info:
+                if info.get("padding"):
+                    real[i] = False
+                elif self.handle_timeout_termination and info.get("TimeLimit.truncated"):
+                    timeout[i] = True
+        done = np.asarray(done, dtype=bool).reshape(n)
+        rows = self._pending.push(
+            np.asarray(obs).reshape(n, *self.obs_shape), np.asarray(next_obs).reshape(n, *self.obs_shape),
+            np.asarray(action).reshape(n), np.asarray(reward, dtype=np.float64).reshape(n), done, timeout, real,
+        )
+        if rows is not None:
+            self.add_transitions(*rows)
+
+    def add_transitions(self, obs: np.ndarray, next_obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+                        dones: np.ndarray, discounts: np.ndarray) -> None:
+        """Append m ready-made rows (already n-step folded) at the running max priority."""
+        m = len(actions)
+        if m == 0:
+            return
+        C = self.buffer_size
+        if m > C:  # only the newest C rows can survive
+            obs, next_obs, actions, rewards, dones, discounts = (
+                a[-C:] for a in (obs, next_obs, actions, rewards, dones, discounts)
+            )
+            m = C
+        idx = (self.pos + np.arange(m)) % C
+        if self.tree is not None:  # new rows at the running max priority
+            head = min(m, C - self.pos)
+            self.tree.update_range(self.pos, np.full(head, self.max_priority))
+            self.tree.update_range(0, np.full(m - head, self.max_priority))
+        self.observations[idx] = obs
+        self.next_observations[idx] = next_obs
+        self.actions[idx, 0] = actions
+        self.rewards[idx] = rewards
+        self.dones[idx] = dones
+        self.discounts[idx] = discounts
+        self.full = self.full or self.pos + m >= C
+        self.pos = int((self.pos + m) % C)
+
+    # ------------------------------------------------------------------ sampling
+    def sample(self, batch_size: int, env: VecNormalize | None = None,  # type: ignore[override]
+               beta: float = 1.0) -> PrioritizedReplayBufferSamples:
+        """A batch of ``batch_size`` rows with IS weights for exponent ``beta`` (1 in uniform mode)."""
+        size = self.size()
+        if size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        if self.tree is None:
+            indices = self.rng.integers(0, size, size=batch_size)
+            weights = np.ones(batch_size, dtype=np.float32)
+        else:
+            indices, probs = self._sample_proportional(batch_size)
+            raw = (size * probs) ** (-beta)
+            weights = (raw / raw.max()).astype(np.float32)
+        return self._get_samples(indices, env, weights)
+
+    def _sample_proportional(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        assert self.tree is not None
+        total = self.tree.total
+        mass = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
+        indices = self.tree.find(np.minimum(mass, np.nextafter(total, 0.0)))
+        priorities = self.tree.get(indices)
+        bad = (priorities <= 0.0) | (indices >= self.size())
+        for _ in range(64):  # rounding at a segment edge can reach an empty leaf: draw those again
+            if not bad.any():
+                break
+            indices[bad] = self.tree.find(self.rng.random(int(bad.sum())) * total)
+            priorities = self.tree.get(indices)
+            bad = (priorities <= 0.0) | (indices >= self.size())
+        return indices, priorities / total
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None,  # type: ignore[override]
+                     weights: np.ndarray | None = None) -> PrioritizedReplayBufferSamples:
+        if weights is None:
+            weights = np.ones(len(batch_inds), dtype=np.float32)
+        obs = self._normalize_obs(self.observations[batch_inds], env)
+        next_obs = self._normalize_obs(self.next_observations[batch_inds], env)
+        rewards = self._normalize_reward(self.rewards[batch_inds].reshape(-1, 1), env)
+        return PrioritizedReplayBufferSamples(
+            observations=self.to_torch(obs),  # type: ignore[arg-type]
+            actions=self.to_torch(self.actions[batch_inds]),
+            next_observations=self.to_torch(next_obs),  # type: ignore[arg-type]
+            dones=self.to_torch(self.dones[batch_inds].reshape(-1, 1)),
+            rewards=self.to_torch(rewards),
+            discounts=self.to_torch(self.discounts[batch_inds].reshape(-1, 1)),
+            weights=self.to_torch(weights.reshape(-1, 1)),
+            indices=batch_inds,
+        )
+
+    def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """Set p_i = (|delta_i| + prio_eps) ** alpha for the sampled rows (no-op in uniform mode)."""
+        if self.tree is None:
+            return
+        td = np.abs(np.asarray(td_errors, dtype=np.float64).reshape(-1))
+        if not np.isfinite(td).all():
+            bad = np.flatnonzero(~np.isfinite(td))
+            raise ValueError(
+                f"non-finite TD error at {bad.size} of {td.size} sampled transitions (first: batch row "
+                f"{bad[0]}, value {td[bad[0]]}); the Q-network has diverged: lower the learning rate"
+            )
+        priorities = (td + self.prio_eps) ** self.alpha
+        self.tree.update(np.asarray(indices), priorities)
+        self.max_priority = max(self.max_priority, float(priorities.max()))
+
+
+class _NStepFolder:
+    """Per-slot queues of up to n open transitions, folded into n-step rows (vectorised over slots).
+
+    Open entry j of slot e holds its first observation and action, the return R accumulated so far and
+    the number k of rewards in it. Each step appends an entry for every real slot, adds gamma^k r to
+    every open entry, and emits: all open entries of slots whose episode ended (terminal or timeout),
+    else the oldest entry of slots holding n.
+    """
+
+    def __init__(self, n: int, gamma: float, n_envs: int, obs_shape: tuple[int, ...], dtype: Any) -> None:
+        self.n, self.gamma = n, gamma
+        self.obs = np.zeros((n, n_envs, *obs_shape), dtype=dtype)
+        self.act = np.zeros((n, n_envs), dtype=np.int64)
+        self.ret = np.zeros((n, n_envs), dtype=np.float64)
+        self.k = np.zeros((n, n_envs), dtype=np.int64)
+        self.count = np.zeros(n_envs, dtype=np.int64)
+        self._powers = gamma ** np.arange(n + 1, dtype=np.float64)
+
+    def clear(self) -> None:
+        self.count[:] = 0
+
+    def push(self, obs: np.ndarray, next_obs: np.ndarray, act: np.ndarray, rew: np.ndarray, done: np.ndarray,
+             timeout: np.ndarray, real: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        terminal = done & ~timeout
+        if self.n == 1:  # nothing to fold: rows go straight through
+            r = np.flatnonzero(real)
+            if r.size == 0:
+                return None
+            return (obs[r], next_obs[r], act[r], rew[r].astype(np.float32), terminal[r].astype(np.float32),
+                    np.full(r.size, self.gamma, dtype=np.float32))
+        slots = np.flatnonzero(real)
+        pos = self.count[slots]
+        self.obs[pos, slots] = obs[slots]
+        self.act[pos, slots] = act[slots]
+        self.ret[pos, slots] = 0.0
+        self.k[pos, slots] = 0
+        self.count[slots] += 1
+        open_ = np.arange(self.n)[:, None] < self.count[None, :]
+        fold = open_ & real[None, :]
+        self.ret += np.where(fold, self._powers[self.k] * rew[None, :], 0.0)
+        self.k += fold
+        ended = real & done
+        full = real & ~done & (self.count == self.n)
+        emit = open_ & ended[None, :]  # every open entry of a finished episode
+        emit[0] |= full  # the oldest entry of a full queue
+        j, e = np.nonzero(emit)
+        if e.size == 0:
+            return None
+        order = np.lexsort((j, e))  # by slot, then age
+        j, e = j[order], e[order]
+        rows = (self.obs[j, e], next_obs[e], self.act[j, e], self.ret[j, e].astype(np.float32),
+                terminal[e].astype(np.float32), self._powers[self.k[j, e]].astype(np.float32))
+        self.count[ended] = 0
+        if full.any():  # drop the emitted oldest entry: shift the queue left by one
+            f = np.flatnonzero(full)
+            for arr in (self.obs, self.act, self.ret, self.k):
+                arr[:-1, f] = arr[1:, f]
+            self.count[f] -= 1
+        return rows

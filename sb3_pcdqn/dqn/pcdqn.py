@@ -1,0 +1,334 @@
+"""PCDQN: SB3's DQN with dueling heads, double-DQN targets and prioritized replay (paper section 3.1).
+
+Each flag switches one extension; all are on by default and with all three off the algorithm is plain
+DQN on the same (flat) buffer layout:
+
+- ``dueling``: :class:`~sb3_pcdqn.dqn.policies.DuelingDQNPolicy` aggregates V and A by eq. 5;
+- ``double_q``: the target action is chosen by the online network and valued by the target network,
+  a* = argmax_a Q_online(s', a), y = R + discount * (1 - done) * Q_target(s', a*) (van Hasselt et al.
+  2016; the paper's eq. 3 writes theta^- under the argmax, the online network is the standard choice);
+  off, y uses max_a Q_target(s', a);
+- ``prioritized``: :class:`~sb3_pcdqn.dqn.buffers.PrioritizedReplayBuffer` in proportional mode, the
+  loss mean(w * Huber(delta)) with IS weights w, beta annealed linearly from ``beta_0`` to 1 over the
+  run, priorities updated after every gradient step; off, uniform sampling with w = 1.
+
+``n_steps`` (SB3's n-step returns) combines with all of them: R is the n-step return and ``discount``
+is gamma^k for the k rewards it holds. A timeout is not terminal: it bootstraps, as in SB3.
+
+Exploration is epsilon-greedy per slot: each slot's action is random with probability epsilon (SB3's
+DQN draws one coin for the whole batch of slots), from a generator seeded with the model's seed.
+
+``learn`` can stop after a number of *trials* (world-episodes, counted from ``infos[i]["trial"]``) as
+well as timesteps; schedules (exploration, learning rate, beta) then run on the share of trials done.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import DQN
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from torch.nn import functional as F
+
+from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
+from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
+
+SelfPCDQN = TypeVar("SelfPCDQN", bound="PCDQN")
+
+_NO_LIMIT = sys.maxsize // 4
+
+
+class PCDQN(DQN):
+    """Pheromone Collaborative DQN's learner: dueling + double + prioritized DQN, parameter-shared.
+
+    Every slot of a VecEnv (every agent of every world of
+    :class:`~sb3_pcdqn.envs.vec_env.MinefieldVecEnv`) feeds one replay buffer and one network.
+
+    :param policy: ``"MlpPolicy"`` (:class:`DuelingDQNPolicy`) or a policy class.
+    :param env: the environment (a VecEnv, or anything SB3 can wrap).
+    :param learning_rate: Adam learning rate, or a schedule of the remaining progress.
+    :param buffer_size: replay capacity in transitions (padding transitions are never stored).
+    :param learning_starts: transitions collected before learning starts.
+    :param batch_size: minibatch size.
+    :param tau: target-network update coefficient (1 = hard copy).
+    :param gamma: discount factor.
+    :param train_freq: collect this many VecEnv steps between trainings (or ``(n, "step")``).
+    :param gradient_steps: gradient steps per training (-1: as many as VecEnv steps collected).
+    :param n_steps: n of the n-step return.
+    :param target_update_interval: copy to the target network every this many transitions.
+    :param exploration_fraction: share of the run over which epsilon falls to its final value.
+    :param exploration_initial_eps: initial epsilon.
+    :param exploration_final_eps: final epsilon.
+    :param max_grad_norm: gradient clipping norm.
+    :param dueling: dueling heads (eq. 5).
+    :param double_q: double-DQN targets.
+    :param prioritized: proportional prioritized replay.
+    :param alpha: priority exponent.
+    :param beta_0: initial IS exponent, annealed to 1.
+    :param prio_eps: added to |delta| in priorities.
+    :param replay_buffer_class: defaults to :class:`PrioritizedReplayBuffer` (configured by the flags).
+    :param replay_buffer_kwargs: extra keyword arguments of the buffer.
+    :param stats_window_size: episodes in the rollout statistics.
+    :param tensorboard_log: tensorboard folder (None: none).
+    :param policy_kwargs: keyword arguments of the policy (``net_arch``, ``dueling_net_arch``, ...).
+    :param verbose: 0, 1 or 2.
+    :param seed: seeds torch, numpy, the env and the buffer's sampler.
+    :param device: torch device.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": DuelingDQNPolicy}
+    replay_buffer: PrioritizedReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[DuelingDQNPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 5e-4,
+        buffer_size: int = 100_000,
+        learning_starts: int = 1_000,
+        batch_size: int = 64,
+        tau: float = 1.0,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        n_steps: int = 1,
+        target_update_interval: int = 2_000,
+        exploration_fraction: float = 0.3,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.02,
+        max_grad_norm: float = 10.0,
+        dueling: bool = True,
+        double_q: bool = True,
+        prioritized: bool = True,
+        alpha: float = 0.6,
+        beta_0: float = 0.4,
+        prio_eps: float = 1e-6,
+        replay_buffer_class: type[PrioritizedReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if not 0.0 <= beta_0 <= 1.0:
+            raise ValueError(f"beta_0 must be in [0, 1], got {beta_0!r}")
+        self.dueling, self.double_q, self.prioritized = bool(dueling), bool(double_q), bool(prioritized)
+        self.alpha, self.beta_0, self.prio_eps = float(alpha), float(beta_0), float(prio_eps)
+        self.beta = self.beta_0
+        self._total_trials: int | None = None
+        self.trials_done = 0
+        policy_kwargs = dict(policy_kwargs or {})
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=False,
+            n_steps=n_steps,
+            target_update_interval=target_update_interval,
+            exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            max_grad_norm=max_grad_norm,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if isinstance(self.policy_class, type) and issubclass(self.policy_class, DuelingDQNPolicy):
+            self.policy_kwargs.setdefault("dueling", self.dueling)
+        elif self.dueling:
+            raise ValueError(f"dueling=True needs a DuelingDQNPolicy, got policy {self.policy_class!r}")
+        if self.replay_buffer_class is None:
+            self.replay_buffer_class = PrioritizedReplayBuffer
+        if issubclass(self.replay_buffer_class, PrioritizedReplayBuffer):
+            self.replay_buffer_kwargs = {
+                "prioritized": self.prioritized, "alpha": self.alpha, "prio_eps": self.prio_eps,
+                "n_steps": self.n_steps, "gamma": self.gamma, **self.replay_buffer_kwargs,
+            }
+        n_steps, self.n_steps = self.n_steps, 1  # the buffer folds n-step returns; keep SB3's own out
+        try:
+            super()._setup_model()
+        finally:
+            self.n_steps = n_steps
+        if isinstance(self.replay_buffer, PrioritizedReplayBuffer):
+            self.replay_buffer.seed(self.seed)
+        self._explore_rng = np.random.default_rng(self.seed)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_explore_rng"]
+
+    # ------------------------------------------------------------------ learning
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        self.beta = self.beta_0 + (1.0 - self.beta_0) * (1.0 - self._current_progress_remaining)
+        losses, q_means = [], []
+        for _ in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=self.beta)
+            n = data.observations.shape[0]
+            if self.double_q:  # one forward pass over s and s' for the online network
+                q_both = self.q_net(th.cat([data.observations, data.next_observations]))
+                q_online, q_next_online = q_both[:n], q_both[n:].detach()
+            else:
+                q_online, q_next_online = self.q_net(data.observations), None
+            with th.no_grad():
+                q_next_target = self.q_net_target(data.next_observations)
+                if q_next_online is not None:  # double DQN: online argmax, target value
+                    next_q = q_next_target.gather(1, q_next_online.argmax(dim=1, keepdim=True))
+                else:
+                    next_q = q_next_target.max(dim=1, keepdim=True).values
+                target = data.rewards + (1.0 - data.dones) * data.discounts * next_q
+            current = q_online.gather(1, data.actions.long())
+            td_error = target - current
+            loss = (data.weights * F.smooth_l1_loss(current, target, reduction="none")).mean()
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+            self.replay_buffer.update_priorities(data.indices, td_error.detach().cpu().numpy())
+            losses.append(loss.item())
+            q_means.append(current.detach().mean().item())
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", float(np.mean(losses)))
+        self.logger.record("train/q_mean", float(np.mean(q_means)))
+        self.logger.record("train/beta", self.beta)
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy actions, each replaced by a random one with probability epsilon unless deterministic."""
+        action, state = self.policy.predict(observation, state, episode_start, deterministic)
+        if not deterministic and self.exploration_rate > 0.0:
+            assert isinstance(self.action_space, spaces.Discrete)
+            flat = np.asarray(action).reshape(-1)
+            explore = self._explore_rng.random(flat.shape[0]) < self.exploration_rate
+            if explore.any():
+                flat = flat.copy()
+                flat[explore] = self._explore_rng.integers(0, int(self.action_space.n), size=int(explore.sum()))
+            action = flat.reshape(np.shape(action))
+        return action, state
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        """SB3's episode statistics, plus the count of finished trials (``infos[i]["trial"]``)."""
+        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
+        for idx, info in enumerate(infos):
+            if not info:
+                continue
+            if "episode" in info:
+                self.ep_info_buffer.extend([info["episode"]])
+            if "is_success" in info and (dones is None or dones[idx]):
+                self.ep_success_buffer.append(info["is_success"])
+            if "trial" in info:
+                self.trials_done += 1
+
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        remaining = 1.0 - float(num_timesteps) / float(total_timesteps)
+        if self._total_trials:
+            remaining = min(remaining, 1.0 - self.trials_done / self._total_trials)
+        self._current_progress_remaining = max(remaining, 0.0)
+
+    def learn(
+        self: SelfPCDQN,
+        total_timesteps: int | None = None,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "PCDQN",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+        total_trials: int | None = None,
+    ) -> SelfPCDQN:
+        """Train until ``total_timesteps`` transitions or ``total_trials`` trials, whichever comes first.
+
+        :param total_trials: stop after this many finished trials (world-episodes); the progress bar
+            then counts trials.
+        """
+        if total_timesteps is None and total_trials is None:
+            raise ValueError("learn needs total_timesteps or total_trials")
+        for name, value in (("total_timesteps", total_timesteps), ("total_trials", total_trials)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))
+                                      or value < 1):
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if reset_num_timesteps:
+            self.trials_done = 0
+        self._total_trials = None if total_trials is None else int(total_trials) + self.trials_done
+        callbacks: list[BaseCallback] = []
+        if self._total_trials is not None:
+            callbacks.append(_StopAfterTrials())
+            if progress_bar:
+                callbacks.append(_TrialProgressBar())
+                progress_bar = False
+        if callbacks:
+            callback = CallbackList([*callbacks, *([callback] if isinstance(callback, BaseCallback) else
+                                                   list(callback or []))])  # type: ignore[arg-type]
+        return super().learn(
+            total_timesteps=_NO_LIMIT if total_timesteps is None else total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+
+class _StopAfterTrials(BaseCallback):
+    """Stops ``PCDQN.learn`` once the model has counted its trial budget."""
+
+    def _on_step(self) -> bool:
+        model = self.model
+        assert isinstance(model, PCDQN) and model._total_trials is not None
+        return model.trials_done < model._total_trials
+
+
+class _TrialProgressBar(BaseCallback):
+    """A tqdm bar over trials (SB3's own bar counts timesteps)."""
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        model = self.model
+        assert isinstance(model, PCDQN) and model._total_trials is not None
+        self._shown = model.trials_done
+        self.pbar = tqdm(total=model._total_trials, initial=model.trials_done, unit="trial")
+
+    def _on_step(self) -> bool:
+        model = self.model
+        assert isinstance(model, PCDQN)
+        done = min(model.trials_done, model._total_trials or model.trials_done)
+        if done > self._shown:
+            self.pbar.update(done - self._shown)
+            self._shown = done
+        return True
+
+    def _on_training_end(self) -> None:
+        self.pbar.refresh()
+        self.pbar.close()
