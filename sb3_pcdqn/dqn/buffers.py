@@ -110,6 +110,7 @@ class SumTree:
         u = np.array(mass, dtype=np.float64, copy=True)
         first = np.minimum(np.searchsorted(prefix, u, side="right"), self.top - 1)
         u -= prefix[first] - self.nodes[self.top + first]  # mass left inside the chosen top node
+        np.maximum(u, 0.0, out=u)  # the float difference can overshoot by an ulp
         node = self.top + first
         nodes = self.nodes
         for _ in range(self.levels_below_top):
@@ -284,15 +285,21 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             weights = np.ones(len(batch_inds), dtype=np.float32)
         obs = self._normalize_obs(self.observations[batch_inds], env)
         next_obs = self._normalize_obs(self.next_observations[batch_inds], env)
-        rewards = self._normalize_reward(self.rewards[batch_inds].reshape(-1, 1), env)
+        # the four per-row scalars travel to torch as one (B, 4) tensor
+        scalars = np.empty((len(batch_inds), 4), dtype=np.float32)
+        scalars[:, 0] = self._normalize_reward(self.rewards[batch_inds], env)
+        scalars[:, 1] = self.dones[batch_inds]
+        scalars[:, 2] = self.discounts[batch_inds]
+        scalars[:, 3] = weights
+        columns = self.to_torch(scalars)
         return PrioritizedReplayBufferSamples(
             observations=self.to_torch(obs),  # type: ignore[arg-type]
             actions=self.to_torch(self.actions[batch_inds]),
             next_observations=self.to_torch(next_obs),  # type: ignore[arg-type]
-            dones=self.to_torch(self.dones[batch_inds].reshape(-1, 1)),
-            rewards=self.to_torch(rewards),
-            discounts=self.to_torch(self.discounts[batch_inds].reshape(-1, 1)),
-            weights=self.to_torch(weights.reshape(-1, 1)),
+            dones=columns[:, 1:2],
+            rewards=columns[:, 0:1],
+            discounts=columns[:, 2:3],
+            weights=columns[:, 3:4],
             indices=batch_inds,
         )
 

@@ -187,22 +187,18 @@ class PCDQN(DQN):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         self.beta = self.beta_0 + (1.0 - self.beta_0) * (1.0 - self._current_progress_remaining)
-        losses, q_means = [], []
+        losses = []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=self.beta)
-            n = data.observations.shape[0]
-            if self.double_q:  # one forward pass over s and s' for the online network
-                q_both = self.q_net(th.cat([data.observations, data.next_observations]))
-                q_online, q_next_online = q_both[:n], q_both[n:].detach()
-            else:
-                q_online, q_next_online = self.q_net(data.observations), None
             with th.no_grad():
                 q_next_target = self.q_net_target(data.next_observations)
-                if q_next_online is not None:  # double DQN: online argmax, target value
-                    next_q = q_next_target.gather(1, q_next_online.argmax(dim=1, keepdim=True))
+                if self.double_q:  # double DQN: the online network picks a*, the target network values it
+                    best = self.q_net(data.next_observations).argmax(dim=1, keepdim=True)
+                    next_q = q_next_target.gather(1, best)
                 else:
                     next_q = q_next_target.max(dim=1, keepdim=True).values
                 target = data.rewards + (1.0 - data.dones) * data.discounts * next_q
+            q_online = self.q_net(data.observations)
             current = q_online.gather(1, data.actions.long())
             td_error = target - current
             loss = (data.weights * F.smooth_l1_loss(current, target, reduction="none")).mean()
@@ -211,12 +207,10 @@ class PCDQN(DQN):
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
             self.policy.optimizer.step()
             self.replay_buffer.update_priorities(data.indices, td_error.detach().cpu().numpy())
-            losses.append(loss.item())
-            q_means.append(current.detach().mean().item())
+            losses.append(loss.detach())
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/loss", float(np.mean(losses)))
-        self.logger.record("train/q_mean", float(np.mean(q_means)))
+        self.logger.record("train/loss", float(th.stack(losses).mean().item()))
         self.logger.record("train/beta", self.beta)
 
     def predict(

@@ -25,7 +25,12 @@ DEFAULT_NET_ARCH = [256]
 
 
 class DuelingHead(nn.Module):
-    """Trunk + value and advantage streams, aggregated by eq. 5 (``dueling``) or a single linear head."""
+    """Trunk + value and advantage streams, aggregated by eq. 5 (``dueling``) or a single linear head.
+
+    With no hidden stream layers (the default) the two output layers are stored as one
+    ``Linear(trunk, 1 + n_actions)``: row 0 is V, rows 1.. are A. That is the same function with the
+    same parameters, evaluated in one matrix product instead of two.
+    """
 
     def __init__(self, features_dim: int, n_actions: int, net_arch: list[int], dueling_net_arch: list[int],
                  activation_fn: type[nn.Module], dueling: bool) -> None:
@@ -33,18 +38,27 @@ class DuelingHead(nn.Module):
         self.dueling = dueling
         self.trunk = nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
         trunk_dim = net_arch[-1] if net_arch else features_dim
-        if dueling:
+        self.fused = dueling and not dueling_net_arch
+        if not dueling:
+            self.q = nn.Linear(trunk_dim, n_actions)
+        elif self.fused:
+            self.value_advantage = nn.Linear(trunk_dim, 1 + n_actions)
+        else:
             self.value = nn.Sequential(*create_mlp(trunk_dim, 1, dueling_net_arch, activation_fn))
             self.advantage = nn.Sequential(*create_mlp(trunk_dim, n_actions, dueling_net_arch, activation_fn))
-        else:
-            self.q = nn.Sequential(*create_mlp(trunk_dim, n_actions, [], activation_fn))
+
+    def streams(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """V(s) (batch, 1) and A(s, .) (batch, n_actions); dueling heads only."""
+        hidden = self.trunk(features)
+        if self.fused:
+            out = self.value_advantage(hidden)
+            return out[:, :1], out[:, 1:]
+        return self.value(hidden), self.advantage(hidden)
 
     def forward(self, features: th.Tensor) -> th.Tensor:
-        hidden = self.trunk(features)
         if not self.dueling:
-            return self.q(hidden)
-        value = self.value(hidden)  # (batch, 1)
-        advantage = self.advantage(hidden)  # (batch, n_actions)
+            return self.q(self.trunk(features))
+        value, advantage = self.streams(features)
         return value + advantage - advantage.mean(dim=1, keepdim=True)  # eq. 5
 
 
@@ -132,6 +146,14 @@ class DuelingDQNPolicy(DQNPolicy):
         data = super()._get_constructor_parameters()
         data.update(dueling=self.dueling, dueling_net_arch=self.dueling_net_arch)
         return data
+
+    def set_training_mode(self, mode: bool) -> None:
+        """Same effect as ``nn.Module.train(mode)`` on every module, without walking the tree each call."""
+        modules = self.__dict__.get("_module_list")
+        if modules is None:
+            modules = self.__dict__["_module_list"] = list(self.modules())
+        for module in modules:
+            module.training = mode
 
 
 MlpPolicy = DuelingDQNPolicy
