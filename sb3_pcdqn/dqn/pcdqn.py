@@ -196,12 +196,17 @@ class PCDQN(DQN):
                     best = self.q_net(data.next_observations).argmax(dim=1, keepdim=True)
                     next_q = q_next_target.gather(1, best)
                 else:
-                    next_q = q_next_target.max(dim=1, keepdim=True).values
+                    next_q = q_next_target.amax(dim=1, keepdim=True)
                 target = data.rewards + (1.0 - data.dones) * data.discounts * next_q
             q_online = self.q_net(data.observations)
             current = q_online.gather(1, data.actions.long())
             td_error = target - current
             loss = (data.weights * F.smooth_l1_loss(current, target, reduction="none")).mean()
+            if not th.isfinite(loss):
+                raise ValueError(
+                    f"non-finite loss ({loss.item()}) at gradient step {self._n_updates + len(losses) + 1} "
+                    f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
+                )
             self.policy.optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
