@@ -20,6 +20,8 @@ import sys  # noqa: E402
 #: benchmark name -> module implementing it (imported only when that benchmark runs).
 BENCHMARKS: dict[str, str] = {
     "env": "benchmarks.env",
+    "per": "benchmarks.per",
+    "train": "benchmarks.train",
 }
 
 

@@ -7,6 +7,7 @@ stdout is exactly one JSON object, written by :func:`emit_json`.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -41,6 +42,45 @@ def measure(fn: Callable[[], float], seconds: float, repeats: int, warmup: float
         raise ValueError(f"need seconds > 0 and repeats >= 1, got seconds={seconds}, repeats={repeats}")
     _rate(fn, min(seconds / 4, 1.0) if warmup is None else warmup)
     return statistics.median(_rate(fn, seconds) for _ in range(repeats))
+
+
+def measure_alternating(
+    fns: Mapping[str, Callable[[], float]], seconds: float, repeats: int, warmup: float | None = None
+) -> dict[str, float]:
+    """Median rate (units per second) of each of ``fns``, measured alternately (A B A B ...).
+
+    Like :func:`measure`, but for a comparison in one process: every ``fn`` is warmed up untimed (for
+    ``warmup`` seconds, default a quarter of ``seconds``, at most 1 s), then each round times every
+    ``fn`` once, in order, for ``seconds``; ``repeats`` rounds, the median per ``fn`` is returned. A
+    drift of the machine's speed then hits all of them alike instead of whichever ran last.
+    """
+    if seconds <= 0 or repeats < 1:
+        raise ValueError(f"need seconds > 0 and repeats >= 1, got seconds={seconds}, repeats={repeats}")
+    for fn in fns.values():
+        _rate(fn, min(seconds / 4, 1.0) if warmup is None else warmup)
+    return alternate({name: functools.partial(_rate, fn, seconds) for name, fn in fns.items()}, repeats)
+
+
+def alternate(runs: Mapping[str, Callable[[], float]], repeats: int) -> dict[str, float]:
+    """Call every run once per round, in order (A B A B ...), for ``repeats`` rounds; median of each one's results.
+
+    Each run is a whole measurement that returns its own figure (e.g. steps per second of a training
+    run); nothing is warmed up here.
+    """
+    if repeats < 1:
+        raise ValueError(f"need repeats >= 1, got {repeats}")
+    results: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, run in runs.items():
+            results[name].append(run())
+    return {name: statistics.median(values) for name, values in results.items()}
+
+
+def distribution_versions(*names: str) -> dict[str, str]:
+    """Installed version of each distribution (``importlib.metadata.version``)."""
+    from importlib.metadata import version
+
+    return {name: version(name) for name in names}
 
 
 def _rate(fn: Callable[[], float], seconds: float) -> float:

@@ -187,7 +187,7 @@ class PCDQN(DQN):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         self.beta = self.beta_0 + (1.0 - self.beta_0) * (1.0 - self._current_progress_remaining)
-        losses = []
+        losses: list[th.Tensor] = []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=self.beta)
             with th.no_grad():
