@@ -1,0 +1,210 @@
+"""Training throughput: environment steps per second of PCDQN.learn against SB3's DQN.learn.
+
+Both learn on ``make_minefield_vec_env(n_worlds=K, n_agents=4, size=16, n_mines=15, seed=0)`` with a
+fixed timestep budget (past ``learning_starts``, so that gradient steps are included), the same
+network trunk (``policy_kwargs={"net_arch": [256]}``), seed 0, CPU, torch on one thread, and the same
+settings: PCDQN's defaults, read from its ``__init__`` signature, passed to ``stable_baselines3.DQN``
+too. PCDQN runs with all its flags on (dueling, double_q, prioritized). Every run builds a fresh
+env and model (untimed) and times ``learn()``; the two alternate (A B A B) in one process, after one
+untimed warm-up run each. Unit: ``model.num_timesteps / wall time of learn()``, a timestep being one
+slot's transition (a VecEnv step of K worlds x 4 agents is 4K timesteps).
+
+Cases: K = 1 (the paper's setup, 4 slots; the headline) and K = 64 (256 slots).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import inspect
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from benchmarks._common import alternate, distribution_versions, print_table
+
+TASK: dict[str, Any] = {"n_agents": 4, "size": 16, "n_mines": 15}
+NET_ARCH = [256]
+SEED = 0
+FLAGS_ON: dict[str, Any] = {"dueling": True, "double_q": True, "prioritized": True}
+FLAGS_OFF: dict[str, Any] = {"dueling": False, "double_q": False, "prioritized": False}
+#: PCDQN.__init__ parameters that are plumbing, not training settings (everything else both take is passed)
+NOT_SETTINGS = frozenset(
+    {
+        "self",
+        "policy",
+        "env",
+        "replay_buffer_class",
+        "replay_buffer_kwargs",
+        "tensorboard_log",
+        "policy_kwargs",
+        "verbose",
+        "seed",
+        "device",
+        "_init_setup_model",
+    }
+)
+HEADLINE_WORLDS, WIDE_WORLDS = 1, 64
+DEFAULT_TIMESTEPS = 20_000
+WIDE_FACTOR = 5  # the K=64 row's default budget, in multiples of --timesteps
+WARMUP_EXTRA = 1_000  # warm-up runs: learning_starts + this many timesteps (at most --timesteps)
+DISTRIBUTIONS = ("sb3-pcdqn", "stable-baselines3", "torch", "numpy", "gymnasium")
+
+
+def shared_settings() -> dict[str, Any]:
+    """PCDQN's default training settings that SB3's DQN also takes (name -> PCDQN's default)."""
+    from stable_baselines3 import DQN
+
+    import sb3_pcdqn
+
+    ours = inspect.signature(sb3_pcdqn.PCDQN.__init__).parameters
+    theirs = inspect.signature(DQN.__init__).parameters
+    return {
+        name: p.default
+        for name, p in ours.items()
+        if name in theirs and name not in NOT_SETTINGS and p.default is not inspect.Parameter.empty
+    }
+
+
+@dataclass
+class Learner:
+    """One algorithm to time: how to build it, and what its timed runs measured."""
+
+    name: str
+    build: Callable[[Any], Any]  # env -> model
+    rates: list[float] = field(default_factory=list)
+    updates: list[int] = field(default_factory=list)
+    timesteps: list[int] = field(default_factory=list)
+
+    def run(self, worlds: int, timesteps: int) -> float:
+        """Build env and model (untimed), time ``learn(timesteps)``; returns timesteps per second."""
+        import sb3_pcdqn
+
+        env = sb3_pcdqn.make_minefield_vec_env(n_worlds=worlds, seed=SEED, **TASK)
+        model = self.build(env)
+        start = time.perf_counter()
+        model.learn(total_timesteps=timesteps)
+        wall = time.perf_counter() - start
+        env.close()
+        self.updates.append(int(model._n_updates))
+        self.timesteps.append(int(model.num_timesteps))
+        rate = model.num_timesteps / wall
+        self.rates.append(rate)
+        return rate
+
+
+def learners(settings: dict[str, Any], ablation: bool) -> list[Learner]:
+    """PCDQN (flags on), SB3's DQN, and with ``ablation`` PCDQN with every flag off."""
+    from stable_baselines3 import DQN
+
+    import sb3_pcdqn
+
+    common: dict[str, Any] = {
+        "policy_kwargs": {"net_arch": list(NET_ARCH)},
+        "seed": SEED,
+        "device": "cpu",
+        "verbose": 0,
+        **settings,
+    }
+    out = [
+        Learner("pcdqn", lambda env: sb3_pcdqn.PCDQN("MlpPolicy", env, **FLAGS_ON, **common)),
+        Learner("sb3_dqn", lambda env: DQN("MlpPolicy", env, **common)),
+    ]
+    if ablation:
+        out.append(Learner("pcdqn_flags_off", lambda env: sb3_pcdqn.PCDQN("MlpPolicy", env, **FLAGS_OFF, **common)))
+    return out
+
+
+def bench_case(worlds: int, timesteps: int, settings: dict[str, Any], repeats: int, ablation: bool) -> dict[str, Any]:
+    """Alternating timed runs of every learner on K=``worlds``; returns the table row."""
+    runs = learners(settings, ablation)
+    rates = alternate({lr.name: functools.partial(lr.run, worlds, timesteps) for lr in runs}, repeats)
+    ours, theirs = runs[0], runs[1]
+    row: dict[str, Any] = {
+        "worlds": worlds,
+        "agents": TASK["n_agents"],
+        "slots": worlds * TASK["n_agents"],
+        "timesteps": ours.timesteps[-1],
+        "pcdqn_updates": ours.updates[-1],
+        "sb3_dqn_updates": theirs.updates[-1],
+        "pcdqn_steps_per_s": rates["pcdqn"],
+        "sb3_dqn_steps_per_s": rates["sb3_dqn"],
+        "vs_sb3_dqn": rates["pcdqn"] / rates["sb3_dqn"],
+    }
+    if ablation:
+        row["pcdqn_flags_off_steps_per_s"] = rates["pcdqn_flags_off"]
+        row["flags_off_vs_sb3_dqn"] = rates["pcdqn_flags_off"] / rates["sb3_dqn"]
+    return row
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``python -m benchmarks train``: budgets, ``--repeats``, ``--ablation``."""
+    parser.add_argument(
+        "--timesteps",
+        type=int,
+        default=DEFAULT_TIMESTEPS,
+        help=f"timestep budget of one run at K={HEADLINE_WORLDS} (default {DEFAULT_TIMESTEPS})",
+    )
+    parser.add_argument(
+        "--wide-timesteps",
+        type=int,
+        default=None,
+        help=f"timestep budget of one run at K={WIDE_WORLDS} (default {WIDE_FACTOR} x --timesteps)",
+    )
+    parser.add_argument("--repeats", type=int, default=3, help="alternating runs per learner, median taken (default 3)")
+    parser.add_argument(
+        "--ablation", action="store_true", help="also time PCDQN with dueling, double_q and prioritized all off"
+    )
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Time both learners at K=1 and K=64, print the table, return the JSON summary."""
+    import torch
+
+    torch.set_num_threads(1)
+    settings = shared_settings()
+    starts = int(settings["learning_starts"])
+    wide = WIDE_FACTOR * args.timesteps if args.wide_timesteps is None else args.wide_timesteps
+    if min(args.timesteps, wide) <= starts:
+        raise SystemExit(
+            f"--timesteps and --wide-timesteps must exceed learning_starts ({starts}) so that training is timed"
+        )
+    if args.repeats < 1:
+        raise SystemExit("--repeats must be >= 1")
+
+    warm = min(args.timesteps, starts + WARMUP_EXTRA)
+    for learner in learners(settings, args.ablation):  # untimed: first-call costs of torch and SB3
+        learner.run(HEADLINE_WORLDS, warm)
+
+    cases = [
+        bench_case(HEADLINE_WORLDS, args.timesteps, settings, args.repeats, args.ablation),
+        bench_case(WIDE_WORLDS, wide, settings, args.repeats, args.ablation),
+    ]
+    head = cases[0]
+    print(
+        f"training throughput, timesteps/s of learn() (median of {args.repeats} alternating runs each, "
+        f"torch threads {torch.get_num_threads()})"
+    )
+    print_table(cases)
+    print()
+    print("settings (PCDQN's defaults, passed to both): " + ", ".join(f"{k}={v}" for k, v in settings.items()))
+    print(f"network: net_arch {NET_ARCH}; PCDQN {FLAGS_ON} (dueling head: V and A from the trunk);")
+    print("  SB3 DQN: plain Q head, uniform replay, single-network max targets. SB3's buffer stores padding")
+    print("  slots' transitions too (ours drops them); a timestep is one slot transition in both.")
+    print(f"pcdqn / sb3 dqn at K={head['worlds']} x {head['agents']} agents: {head['vs_sb3_dqn']:.2f}x")
+    return {
+        "pcdqn_steps_per_s": head["pcdqn_steps_per_s"],
+        "sb3_dqn_steps_per_s": head["sb3_dqn_steps_per_s"],
+        "vs_sb3_dqn": head["vs_sb3_dqn"],
+        "n_worlds": head["worlds"],
+        "n_agents": head["agents"],
+        "timesteps": args.timesteps,
+        "wide_timesteps": wide,
+        "repeats": args.repeats,
+        "torch_threads": torch.get_num_threads(),
+        "settings": settings,
+        "net_arch": NET_ARCH,
+        "versions": distribution_versions(*DISTRIBUTIONS),
+        "cases": cases,
+    }
