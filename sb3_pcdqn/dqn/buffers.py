@@ -63,7 +63,8 @@ class SumTree:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         self.capacity = int(capacity)
         self.leaf0 = 1 << (self.capacity - 1).bit_length()
-        self.top = min(self.leaf0, self.TOP_LEVEL_MAX)
+        # a level of descent costs about as much as a running sum over ~2000 top nodes
+        self.top = min(self.leaf0, max(self.leaf0 >> 6, 2048), self.TOP_LEVEL_MAX)
         self.levels_below_top = (self.leaf0 // self.top).bit_length() - 1
         self.nodes = np.zeros(2 * self.leaf0, dtype=np.float64)
         self._prefix: np.ndarray | None = None  # running sum over the top level, rebuilt lazily
@@ -193,6 +194,10 @@ class PrioritizedReplayBuffer(ReplayBuffer):
 
     def size(self) -> int:
         return self.buffer_size if self.full else self.pos
+
+    def to_torch(self, array: np.ndarray, copy: bool = False) -> th.Tensor:
+        """Wrap a freshly gathered batch array (no copy on the CPU; SB3's default copies)."""
+        return th.as_tensor(array, device=self.device)
 
     def reset(self) -> None:
         super().reset()

@@ -225,15 +225,24 @@ class PCDQN(DQN):
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Greedy actions, each replaced by a random one with probability epsilon unless deterministic."""
+        """Greedy actions, each replaced by a random one with probability epsilon unless deterministic.
+
+        The network is not evaluated when every row explores.
+        """
+        if deterministic or self.exploration_rate <= 0.0:
+            return self.policy.predict(observation, state, episode_start, deterministic)
+        assert isinstance(self.action_space, spaces.Discrete)
+        vectorized = self.policy.is_vectorized_observation(observation)
+        first = next(iter(observation.values())) if isinstance(observation, dict) else observation
+        rows = int(np.shape(first)[0]) if vectorized else 1
+        explore = self._explore_rng.random(rows) < self.exploration_rate
+        randoms = self._explore_rng.integers(0, int(self.action_space.n), size=int(explore.sum()))
+        if explore.all():
+            return (randoms if vectorized else randoms.reshape(())), state
         action, state = self.policy.predict(observation, state, episode_start, deterministic)
-        if not deterministic and self.exploration_rate > 0.0:
-            assert isinstance(self.action_space, spaces.Discrete)
-            flat = np.asarray(action).reshape(-1)
-            explore = self._explore_rng.random(flat.shape[0]) < self.exploration_rate
-            if explore.any():
-                flat = flat.copy()
-                flat[explore] = self._explore_rng.integers(0, int(self.action_space.n), size=int(explore.sum()))
+        if explore.any():
+            flat = np.array(action).reshape(-1)
+            flat[explore] = randoms
             action = flat.reshape(np.shape(action))
         return action, state
 

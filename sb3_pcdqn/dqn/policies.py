@@ -153,7 +153,7 @@ class DuelingDQNPolicy(DQNPolicy):
         if modules is None:
             modules = self.__dict__["_module_list"] = list(self.modules())
         for module in modules:
-            module.training = mode
+            module.__dict__["training"] = mode  # what nn.Module.train sets, minus __setattr__'s checks
 
 
 MlpPolicy = DuelingDQNPolicy
