@@ -461,11 +461,11 @@ def test_eval_callback_runs(tmp_path) -> None:
 def test_tensorboard_or_csv_logging(tmp_path) -> None:
     env = chain_vec_env(n_envs=2)
     kwargs = dict(learning_starts=20, batch_size=16, policy_kwargs={"net_arch": [16]}, seed=0)
-    if importlib.util.find_spec("tensorboard") is not None:
-        model = PCDQN("MlpPolicy", env, tensorboard_log=str(tmp_path), **kwargs)
-        model.learn(total_timesteps=300, log_interval=1)
-        events = glob.glob(str(tmp_path / "**" / "events.out.tfevents.*"), recursive=True)
-        assert events and os.path.getsize(events[0]) > 0
+    assert importlib.util.find_spec("tensorboard") is not None, "tensorboard is a test dependency"
+    model = PCDQN("MlpPolicy", env, tensorboard_log=str(tmp_path), **kwargs)
+    model.learn(total_timesteps=300, log_interval=1)
+    events = glob.glob(str(tmp_path / "**" / "events.out.tfevents.*"), recursive=True)
+    assert events and os.path.getsize(events[0]) > 0
     model = PCDQN("MlpPolicy", env, **kwargs)
     model.set_logger(configure(str(tmp_path / "csv"), ["csv"]))
     model.learn(total_timesteps=300, log_interval=1)
