@@ -3,5 +3,14 @@
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, SumTree
 from sb3_pcdqn.dqn.pcdqn import PCDQN
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
+from sb3_pcdqn.dqn.trials import TrialBudgetMixin, TrialDQN, TrialQRDQN
 
-__all__ = ["PCDQN", "DuelingDQNPolicy", "PrioritizedReplayBuffer", "SumTree"]
+__all__ = [
+    "PCDQN",
+    "DuelingDQNPolicy",
+    "PrioritizedReplayBuffer",
+    "SumTree",
+    "TrialBudgetMixin",
+    "TrialDQN",
+    "TrialQRDQN",
+]

@@ -24,27 +24,22 @@ well as timesteps; schedules (exploration, learning rate, beta) then run on the 
 
 from __future__ import annotations
 
-import sys
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import DQN
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from torch.nn import functional as F
 
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
-
-SelfPCDQN = TypeVar("SelfPCDQN", bound="PCDQN")
-
-_NO_LIMIT = sys.maxsize // 4
+from sb3_pcdqn.dqn.trials import TrialBudgetMixin
 
 
-class PCDQN(DQN):
+class PCDQN(TrialBudgetMixin, DQN):
     """Pheromone Collaborative DQN's learner: dueling + double + prioritized DQN, parameter-shared.
 
     Every slot of a VecEnv (every agent of every world of
@@ -124,8 +119,6 @@ class PCDQN(DQN):
         self.dueling, self.double_q, self.prioritized = bool(dueling), bool(double_q), bool(prioritized)
         self.alpha, self.beta_0, self.prio_eps = float(alpha), float(beta_0), float(prio_eps)
         self.beta = self.beta_0
-        self._total_trials: int | None = None
-        self.trials_done = 0
         policy_kwargs = dict(policy_kwargs or {})
         super().__init__(
             policy,
@@ -245,98 +238,3 @@ class PCDQN(DQN):
             flat[explore] = randoms
             action = flat.reshape(np.shape(action))
         return action, state
-
-    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
-        """SB3's episode statistics, plus the count of finished trials (``infos[i]["trial"]``)."""
-        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
-        for idx, info in enumerate(infos):
-            if not info:
-                continue
-            if "episode" in info:
-                self.ep_info_buffer.extend([info["episode"]])
-            if "is_success" in info and (dones is None or dones[idx]):
-                self.ep_success_buffer.append(info["is_success"])
-            if "trial" in info:
-                self.trials_done += 1
-
-    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
-        remaining = 1.0 - float(num_timesteps) / float(total_timesteps)
-        if self._total_trials:
-            remaining = min(remaining, 1.0 - self.trials_done / self._total_trials)
-        self._current_progress_remaining = max(remaining, 0.0)
-
-    def learn(
-        self: SelfPCDQN,
-        total_timesteps: int | None = None,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "PCDQN",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-        total_trials: int | None = None,
-    ) -> SelfPCDQN:
-        """Train until ``total_timesteps`` transitions or ``total_trials`` trials, whichever comes first.
-
-        :param total_trials: stop after this many finished trials (world-episodes); the progress bar
-            then counts trials.
-        """
-        if total_timesteps is None and total_trials is None:
-            raise ValueError("learn needs total_timesteps or total_trials")
-        for name, value in (("total_timesteps", total_timesteps), ("total_trials", total_trials)):
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))
-                                      or value < 1):
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if reset_num_timesteps:
-            self.trials_done = 0
-        self._total_trials = None if total_trials is None else int(total_trials) + self.trials_done
-        callbacks: list[BaseCallback] = []
-        if self._total_trials is not None:
-            callbacks.append(_StopAfterTrials())
-            if progress_bar:
-                callbacks.append(_TrialProgressBar())
-                progress_bar = False
-        if callbacks:
-            callback = CallbackList([*callbacks, *([callback] if isinstance(callback, BaseCallback) else
-                                                   list(callback or []))])  # type: ignore[arg-type]
-        return super().learn(
-            total_timesteps=_NO_LIMIT if total_timesteps is None else total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
-
-
-class _StopAfterTrials(BaseCallback):
-    """Stops ``PCDQN.learn`` once the model has counted its trial budget."""
-
-    def _on_step(self) -> bool:
-        model = self.model
-        assert isinstance(model, PCDQN) and model._total_trials is not None
-        return model.trials_done < model._total_trials
-
-
-class _TrialProgressBar(BaseCallback):
-    """A tqdm bar over trials (SB3's own bar counts timesteps)."""
-
-    def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
-
-        model = self.model
-        assert isinstance(model, PCDQN) and model._total_trials is not None
-        self._shown = model.trials_done
-        self.pbar = tqdm(total=model._total_trials, initial=model.trials_done, unit="trial")
-
-    def _on_step(self) -> bool:
-        model = self.model
-        assert isinstance(model, PCDQN)
-        done = min(model.trials_done, model._total_trials or model.trials_done)
-        if done > self._shown:
-            self.pbar.update(done - self._shown)
-            self._shown = done
-        return True
-
-    def _on_training_end(self) -> None:
-        self.pbar.refresh()
-        self.pbar.close()

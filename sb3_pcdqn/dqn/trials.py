@@ -1,0 +1,139 @@
+"""Trial budgets for SB3 off-policy learners: ``learn(total_trials=N)``.
+
+The paper counts *trials* (world-episodes), not timesteps. :class:`TrialBudgetMixin` counts the
+``infos[i]["trial"]`` records a :class:`~sb3_pcdqn.envs.vec_env.MinefieldVecEnv` emits (one per
+finished trial), stops ``learn`` once the budget is reached, and runs the progress-driven schedules
+(exploration, learning rate, PER's beta) on the share of trials done, so that they behave as with a
+timestep budget. The progress bar then counts trials.
+
+Mixed into :class:`~sb3_pcdqn.dqn.pcdqn.PCDQN` and into the external baselines :class:`TrialDQN`
+(SB3's ``DQN``) and :class:`TrialQRDQN` (sb3-contrib's ``QRDQN``), which are otherwise unchanged.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, TypeVar
+
+import numpy as np
+from sb3_contrib import QRDQN
+from stable_baselines3 import DQN
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.type_aliases import MaybeCallback
+
+_NO_LIMIT = sys.maxsize // 4
+SelfTrialBudget = TypeVar("SelfTrialBudget", bound="TrialBudgetMixin")
+
+
+class TrialBudgetMixin:
+    """Adds ``total_trials`` to an SB3 off-policy algorithm's ``learn`` (put it before the SB3 class)."""
+
+    trials_done: int = 0
+    _total_trials: int | None = None
+    num_timesteps: int
+    _current_progress_remaining: float
+    ep_info_buffer: Any
+    ep_success_buffer: Any
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        """SB3's episode statistics, plus the count of finished trials (``infos[i]["trial"]``)."""
+        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
+        for idx, info in enumerate(infos):
+            if not info:
+                continue
+            if "episode" in info:
+                self.ep_info_buffer.extend([info["episode"]])
+            if "is_success" in info and (dones is None or dones[idx]):
+                self.ep_success_buffer.append(info["is_success"])
+            if "trial" in info:
+                self.trials_done += 1
+
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        remaining = 1.0 - float(num_timesteps) / float(total_timesteps)
+        if self._total_trials:
+            remaining = min(remaining, 1.0 - self.trials_done / self._total_trials)
+        self._current_progress_remaining = max(remaining, 0.0)
+
+    def learn(
+        self: SelfTrialBudget,
+        total_timesteps: int | None = None,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+        total_trials: int | None = None,
+    ) -> SelfTrialBudget:
+        """Train until ``total_timesteps`` transitions or ``total_trials`` trials, whichever comes first.
+
+        :param total_trials: stop after this many finished trials (world-episodes); the progress bar
+            then counts trials.
+        """
+        if total_timesteps is None and total_trials is None:
+            raise ValueError("learn needs total_timesteps or total_trials")
+        for name, value in (("total_timesteps", total_timesteps), ("total_trials", total_trials)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))
+                                      or value < 1):
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if reset_num_timesteps:
+            self.trials_done = 0
+        self._total_trials = None if total_trials is None else int(total_trials) + self.trials_done
+        callbacks: list[BaseCallback] = []
+        if self._total_trials is not None:
+            callbacks.append(_StopAfterTrials())
+            if progress_bar:
+                callbacks.append(_TrialProgressBar())
+                progress_bar = False
+        if callbacks:
+            given = [callback] if isinstance(callback, BaseCallback) else list(callback or [])  # type: ignore[arg-type]
+            callback = CallbackList([*callbacks, *given])
+        return super().learn(  # type: ignore[misc]
+            total_timesteps=_NO_LIMIT if total_timesteps is None else total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name or type(self).__name__,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+
+class TrialDQN(TrialBudgetMixin, DQN):
+    """SB3's ``DQN`` with ``learn(total_trials=...)``; the algorithm itself is SB3's, unchanged."""
+
+
+class TrialQRDQN(TrialBudgetMixin, QRDQN):
+    """sb3-contrib's ``QRDQN`` with ``learn(total_trials=...)``; the algorithm itself is unchanged."""
+
+
+class _StopAfterTrials(BaseCallback):
+    """Stops ``learn`` once the model has counted its trial budget."""
+
+    def _on_step(self) -> bool:
+        model = self.model
+        assert isinstance(model, TrialBudgetMixin) and model._total_trials is not None
+        return model.trials_done < model._total_trials
+
+
+class _TrialProgressBar(BaseCallback):
+    """A tqdm bar over trials (SB3's own bar counts timesteps)."""
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        model = self.model
+        assert isinstance(model, TrialBudgetMixin) and model._total_trials is not None
+        self._shown = model.trials_done
+        self.pbar = tqdm(total=model._total_trials, initial=model.trials_done, unit="trial")
+
+    def _on_step(self) -> bool:
+        model = self.model
+        assert isinstance(model, TrialBudgetMixin)
+        done = min(model.trials_done, model._total_trials or model.trials_done)
+        if done > self._shown:
+            self.pbar.update(done - self._shown)
+            self._shown = done
+        return True
+
+    def _on_training_end(self) -> None:
+        self.pbar.refresh()
+        self.pbar.close()
