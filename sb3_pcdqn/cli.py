@@ -67,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"sb3-pcdqn {__version__}")
     verbs = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
+
     demo = verbs.add_parser("demo", help="random agents on the minefield; prints the four outcome rates")
     demo.add_argument("--trials", type=_positive_int, default=1000, help="trials to run (default 1000)")
     demo.add_argument("--worlds", type=_positive_int, default=32, help="worlds stepped together (default 32)")
@@ -76,25 +77,140 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--mines", type=_non_negative_int, default=15, help="mines per world (default 15)")
     demo.add_argument("--no-pheromone", action="store_true", help="switch the pheromone medium off")
     demo.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    train = verbs.add_parser("train", help="train one run (default: PCDQN on the paper setup, 2000 trials)")
+    train.add_argument("config", nargs="?", help="a grid-style YAML file (default: the paper setup)")
+    train.add_argument("--variant", help="the variant to train (default: the file's first)")
+    train.add_argument("--seed", type=_non_negative_int, default=None, help="seed (default: the file's first, or 0)")
+    train.add_argument("--trials", type=_positive_int, default=None, help="trials to train (default 2000)")
+    train.add_argument("--out", help="run folder (default: runs/<run id>)")
+    train.add_argument("--force", action="store_true", help="replace a finished run folder")
+    train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    grid = verbs.add_parser("grid", help="run every cell x seed of a grid file, resumably, then report")
+    grid.add_argument("config", help="the grid YAML file (see grids/)")
+    grid.add_argument("--out", help="output folder (default: reports/<grid name>)")
+    grid.add_argument("--jobs", type=_positive_int, default=1, help="runs in parallel processes (default 1)")
+    grid.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    report = verbs.add_parser("report", help="intervals.csv, summary.csv and plots from a grid folder")
+    report.add_argument("folder", help="a grid output folder")
+
+    evaluate = verbs.add_parser("evaluate", help="greedy trials of a saved model zip; prints the four rates")
+    evaluate.add_argument("zip", help="a model.zip written by train or grid")
+    evaluate.add_argument("--trials", type=_positive_int, default=100, help="trials to run (default 100)")
+    evaluate.add_argument("--seed", type=_non_negative_int, default=0, help="env seed (default 0)")
+    evaluate.add_argument("--csv", help="write the trial records to this CSV file")
+    evaluate.add_argument("--gif", help="write an animated GIF of the first trials of world 0")
+    evaluate.add_argument("--trust", action="store_true",
+                          help="load the zip with SB3's full loader, which unpickles it: this can run "
+                               "arbitrary code, use it only for files you trust")
     return parser
 
 
+def _fail(verb: str, message: object) -> int:
+    print(f"sb3-pcdqn {verb}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _print_rates(rates: dict[str, float]) -> None:
+    for name in OUTCOMES:
+        print(f"  {name:<10} {rates[name]:7.2%}")
+
+
+def _train(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sb3_pcdqn.experiments.config import default_grid, load_grid
+    from sb3_pcdqn.experiments.runner import is_finished, run_one
+
+    grid = load_grid(args.config) if args.config else default_grid()
+    runs = grid.runs()
+    variant = args.variant or runs[0].cell["variant"]
+    seed = args.seed if args.seed is not None else runs[0].seed
+    chosen = [r for r in runs if r.cell["variant"] == variant and r.seed == seed]
+    if not chosen:
+        known = sorted({r.cell["variant"] for r in runs})
+        raise ValueError(f"--variant {variant!r} with --seed {seed} is not in the config; variants: {', '.join(known)}")
+    if len(chosen) > 1:
+        raise ValueError(f"the config has {len(chosen)} cells for variant {variant!r}; train runs one: use grid")
+    run = chosen[0]
+    if args.trials is not None:
+        from dataclasses import replace
+
+        run = replace(run, train=replace(run.train, trials=args.trials))
+    out = Path(args.out) if args.out else Path("runs") / run.run_id
+    if is_finished(out) and not args.force:
+        raise ValueError(f"{out} holds a finished run; use --force to replace it or --out for another folder")
+    print(f"training {run.learner} ({run.run_id}) for {run.train.trials} trials -> {out}", file=sys.stderr)
+    info = run_one(run, out, progress=not args.no_progress)
+    print(f"finished {info['trials']} trials, {info['timesteps']} timesteps in {info['wall_time_s']:.1f} s: {out}")
+    return 0
+
+
+def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from pathlib import Path
+
+    from sb3_pcdqn.experiments.config import load_grid
+    from sb3_pcdqn.experiments.grid import run_grid
+
+    grid = load_grid(args.config)
+    out = Path(args.out) if args.out else Path("reports") / grid.name
+    result = run_grid(grid, out, jobs=args.jobs, progress=not args.no_progress, command=["sb3-pcdqn", *argv])
+    print(f"{out}: {len(result.done)} runs done, {len(result.skipped)} already finished, {len(result.failed)} failed")
+    for run_id, error in sorted(result.failed.items()):
+        print(f"  failed {run_id}: {error}", file=sys.stderr)
+    for path in result.report.values():
+        print(f"  wrote {path}")
+    return 1 if result.failed else 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from sb3_pcdqn.experiments.report import write_report
+
+    for path in write_report(args.folder).values():
+        print(f"wrote {path}")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from sb3_pcdqn.experiments.evaluate import evaluate
+
+    result = evaluate(args.zip, trials=args.trials, seed=args.seed, csv_path=args.csv, gif_path=args.gif,
+                      trust=args.trust)
+    print(f"{args.zip}: {args.trials} greedy trials (seed {args.seed})")
+    _print_rates(result["rates"])
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    if args.verb == "demo":
-        try:
+    from sb3_pcdqn.experiments.config import ConfigError
+    from sb3_pcdqn.experiments.grid import GridBusyError
+
+    try:
+        if args.verb == "demo":
             rates = run_random_demo(
                 trials=args.trials, n_worlds=args.worlds, seed=args.seed, progress=not args.no_progress,
                 size=args.size, n_agents=args.agents, n_mines=args.mines, pheromone=not args.no_pheromone,
             )
-        except ValueError as err:
-            print(f"sb3-pcdqn demo: error: {err}", file=sys.stderr)
-            return 2
-        print(f"random agents, {args.agents} per world, {args.size}x{args.size} field, {args.mines} mines, "
-              f"{args.trials} trials (seed {args.seed})")
-        for name in OUTCOMES:
-            print(f"  {name:<10} {rates[name]:7.2%}")
-    return 0
+            print(f"random agents, {args.agents} per world, {args.size}x{args.size} field, {args.mines} mines, "
+                  f"{args.trials} trials (seed {args.seed})")
+            _print_rates(rates)
+            return 0
+        if args.verb == "train":
+            return _train(args)
+        if args.verb == "grid":
+            return _grid(args, argv)
+        if args.verb == "report":
+            return _report(args)
+        return _evaluate(args)
+    except (ConfigError, GridBusyError, ValueError, FileNotFoundError) as err:
+        return _fail(args.verb, err)
+    except KeyboardInterrupt:
+        print(f"sb3-pcdqn {args.verb}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,540 @@
+"""Typed, validated experiment configuration: grid files, and the defaults ``sb3-pcdqn train`` uses.
+
+A grid file (YAML, read with ``yaml.safe_load`` semantics; nothing in it is ever evaluated)::
+
+    name: paper                      # default: the file's stem
+    env: {n_agents: 4, size: 16, n_mines: 15}    # MinefieldConfig knobs, for every run
+    algo: {learning_rate: 5.0e-4}    # learner keyword arguments, for every run
+    train: {trials: 2000, interval: 100, n_worlds: 1}
+    variants:                        # named overrides: learner (pcdqn, sb3_dqn, qrdqn), env, algo
+      pcdqn: {}
+      d3qn_per: {env: {pheromone: false}}
+      sb3_dqn: {learner: sb3_dqn, env: {pheromone: false}}
+    grid:                            # axes crossed into runs
+      variant: [pcdqn, d3qn_per, sb3_dqn]
+      seed: [0, 1, 2]
+      env.n_mines: [10, 15]          # any env.KNOB, algo.KEY or train.KEY
+
+Rules
+    - Unknown keys, wrong types, out-of-range values, empty axes and malformed YAML are
+      :class:`ConfigError` naming the file, the key and (where YAML gives one) the line.
+    - Precedence: top-level ``env``/``algo``/``train`` < the variant's < a grid axis.
+    - Without a ``variant`` axis every defined variant is crossed (just ``pcdqn`` when none is
+      defined); without a ``seed`` axis the seed is 0.
+    - Top-level ``algo`` keys that a variant's learner does not take (for example ``dueling`` for
+      ``sb3_dqn``) are left out of that variant's runs; in a variant or a grid axis they are errors.
+    - A float field also takes a string that reads as a float, since YAML 1.1 reads ``5e-4`` (no
+      dot) as a string; nothing else is coerced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from itertools import product
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sb3_pcdqn.envs.config import MinefieldConfig
+
+LEARNERS = ("pcdqn", "sb3_dqn", "qrdqn")
+TOP_KEYS = ("name", "env", "algo", "train", "variants", "grid")
+VARIANT_KEYS = ("learner", "env", "algo")
+ENV_KNOBS = tuple(f.name for f in dataclasses.fields(MinefieldConfig))
+DEFAULT_NET_ARCH = [256]
+
+
+class ConfigError(ValueError):
+    """A bad config: ``FILE:LINE: KEY: message`` (parts that are unknown are left out)."""
+
+    def __init__(self, message: str, source: str | None = None, key: str | None = None, line: int | None = None):
+        self.source, self.key, self.line, self.reason = source, key, line, message
+        where = f"{source}:{line}" if source and line else (source or "")
+        parts = [p for p in (where, key) if p]
+        super().__init__(": ".join([*parts, message]))
+
+
+# --------------------------------------------------------------------------- value checks
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _as_float(v: Any) -> float | None:
+    if isinstance(v, bool):
+        return None
+    if isinstance(v, (int, float)):
+        return float(v)
+    if isinstance(v, str) and re.fullmatch(r"\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*", v):
+        return float(v)
+    return None
+
+
+def _int(low: int, high: float = math.inf, also: tuple[int, ...] = ()) -> tuple[Callable[[Any], Any], str]:
+    text = f"an integer >= {low}" if high == math.inf else f"an integer in {low}..{int(high)}"
+    if also:
+        text += " or " + " or ".join(map(str, also))
+
+    def check(v: Any) -> Any:
+        if _is_int(v) and (low <= v <= high or v in also):
+            return v
+        raise ValueError
+    return check, text
+
+
+def _real(low: float, high: float, open_low: bool = False) -> tuple[Callable[[Any], Any], str]:
+    lo = "(" if open_low else "["
+    hi = "inf)" if high == math.inf else f"{high:g}]"
+    text = f"a number in {lo}{low:g}, {hi}"
+
+    def check(v: Any) -> Any:
+        x = _as_float(v)
+        if x is not None and math.isfinite(x) and (x > low if open_low else x >= low) and x <= high:
+            return x
+        raise ValueError
+    return check, text
+
+
+def _bool() -> tuple[Callable[[Any], Any], str]:
+    def check(v: Any) -> Any:
+        if isinstance(v, bool):
+            return v
+        raise ValueError
+    return check, "true or false"
+
+
+def _layers() -> tuple[Callable[[Any], Any], str]:
+    def check(v: Any) -> Any:
+        if isinstance(v, list) and all(_is_int(u) and u >= 1 for u in v):
+            return list(v)
+        raise ValueError
+    return check, "a list of positive integers (layer widths)"
+
+
+_ALL = LEARNERS
+ALGO_SCHEMA: dict[str, tuple[tuple[Callable[[Any], Any], str], tuple[str, ...]]] = {
+    "learning_rate": (_real(0.0, math.inf, open_low=True), _ALL),
+    "buffer_size": (_int(1), _ALL),
+    "learning_starts": (_int(0), _ALL),
+    "batch_size": (_int(1), _ALL),
+    "tau": (_real(0.0, 1.0, open_low=True), _ALL),
+    "gamma": (_real(0.0, 1.0), _ALL),
+    "train_freq": (_int(1), _ALL),
+    "gradient_steps": (_int(1, also=(-1,)), _ALL),
+    "target_update_interval": (_int(1), _ALL),
+    "exploration_fraction": (_real(0.0, 1.0), _ALL),
+    "exploration_initial_eps": (_real(0.0, 1.0), _ALL),
+    "exploration_final_eps": (_real(0.0, 1.0), _ALL),
+    "max_grad_norm": (_real(0.0, math.inf, open_low=True), _ALL),
+    "net_arch": (_layers(), _ALL),
+    "n_steps": (_int(1), ("pcdqn", "sb3_dqn")),
+    "dueling": (_bool(), ("pcdqn",)),
+    "double_q": (_bool(), ("pcdqn",)),
+    "prioritized": (_bool(), ("pcdqn",)),
+    "alpha": (_real(0.0, math.inf), ("pcdqn",)),
+    "beta_0": (_real(0.0, 1.0), ("pcdqn",)),
+    "prio_eps": (_real(0.0, math.inf, open_low=True), ("pcdqn",)),
+    "dueling_net_arch": (_layers(), ("pcdqn",)),
+    "n_quantiles": (_int(1), ("qrdqn",)),
+}
+TRAIN_SCHEMA: dict[str, tuple[Callable[[Any], Any], str]] = {
+    "trials": _int(1),
+    "interval": _int(1),
+    "n_worlds": _int(1),
+}
+
+
+# --------------------------------------------------------------------------- typed results
+@dataclass(frozen=True)
+class TrainConfig:
+    """How long a run trains and how its trials are reported."""
+
+    trials: int = 2000
+    interval: int = 100
+    n_worlds: int = 1
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A named override: which learner, and env / algo keys on top of the file's."""
+
+    learner: str = "pcdqn"
+    env: dict[str, Any] = field(default_factory=dict)
+    algo: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One fully resolved run (a grid cell x a seed); ``to_dict`` is what ``config.yaml`` holds."""
+
+    name: str
+    run_id: str
+    cell: dict[str, Any]
+    seed: int
+    learner: str
+    env: dict[str, Any]
+    algo: dict[str, Any]
+    train: TrainConfig
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name, "run_id": self.run_id, "cell": dict(self.cell), "seed": self.seed,
+            "learner": self.learner, "env": dict(self.env), "algo": dict(self.algo),
+            "train": dataclasses.asdict(self.train),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RunConfig:
+        return cls(name=data["name"], run_id=data["run_id"], cell=dict(data["cell"]), seed=int(data["seed"]),
+                   learner=data["learner"], env=dict(data["env"]), algo=dict(data["algo"]),
+                   train=TrainConfig(**data["train"]))
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """A validated grid file; :meth:`runs` expands it into :class:`RunConfig` s."""
+
+    name: str
+    env: dict[str, Any]
+    algo: dict[str, Any]
+    train: dict[str, Any]
+    variants: dict[str, Variant]
+    axes: dict[str, list[Any]]
+    source: str = "<defaults>"
+    lines: dict[tuple[Any, ...], int] = field(default_factory=dict, repr=False, compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The grid as a plain mapping (what a resolved ``grid.yaml`` holds)."""
+        return {
+            "name": self.name, "env": dict(self.env), "algo": dict(self.algo), "train": dict(self.train),
+            "variants": {k: {"learner": v.learner, "env": dict(v.env), "algo": dict(v.algo)}
+                         for k, v in self.variants.items()},
+            "grid": {k: list(v) for k, v in self.axes.items()},
+        }
+
+    def runs(self) -> list[RunConfig]:
+        """Every cell x seed, in axis order (the first axis varies slowest); validated in full."""
+        axes = dict(self.axes)
+        if "variant" not in axes:
+            axes = {"variant": list(self.variants), **axes}
+        seeds = axes.pop("seed", [0])
+        names = list(axes)
+        out: list[RunConfig] = []
+        seen: dict[str, dict[str, Any]] = {}
+        for values in product(*(axes[n] for n in names)):
+            cell = dict(zip(names, values))
+            for seed in seeds:
+                run = self._resolve(cell, seed)
+                if run.run_id in seen:
+                    raise self._error(f"cells {seen[run.run_id]} and {cell} both name their runs "
+                                      f"{run.run_id!r}; make the axis values distinct", ("grid",))
+                seen[run.run_id] = cell
+                out.append(run)
+        return out
+
+    def _resolve(self, cell: dict[str, Any], seed: int) -> RunConfig:
+        variant = self.variants[cell["variant"]]
+        env = {**self.env, **variant.env}
+        algo = {k: v for k, v in self.algo.items() if variant.learner in ALGO_SCHEMA[k][1]}
+        algo.update(variant.algo)
+        train = dict(self.train)
+        for axis, value in cell.items():
+            section, _, key = axis.partition(".")
+            if section == "env":
+                env[key] = value
+            elif section == "algo":
+                if variant.learner not in ALGO_SCHEMA[key][1]:
+                    raise self._error(f"{key} does not apply to learner {variant.learner!r} "
+                                      f"(variant {cell['variant']!r})", ("grid", axis))
+                algo[key] = value
+            elif section == "train":
+                train[key] = value
+        try:
+            checked = MinefieldConfig.from_kwargs(**env)
+            _check_placement(checked)
+            env = checked.to_dict()
+        except ValueError as err:
+            knob = _knob_of(err)
+            path = self._origin(cell, knob)
+            raise self._error(f"run {_run_id(cell, seed)}: {err}", path) from None
+        run_id = _run_id(cell, seed)
+        algo.setdefault("net_arch", list(DEFAULT_NET_ARCH))
+        return RunConfig(self.name, run_id, dict(cell), int(seed), variant.learner, env, algo, TrainConfig(**train))
+
+    def _origin(self, cell: dict[str, Any], knob: str | None) -> tuple[Any, ...]:
+        """The config path that set env knob ``knob`` for this cell (for the error's line)."""
+        if knob is None:
+            return ("env",)
+        if f"env.{knob}" in cell:
+            return ("grid", f"env.{knob}")
+        if knob in self.variants[cell["variant"]].env:
+            return ("variants", cell["variant"], "env", knob)
+        return ("env", knob) if knob in self.env else ("env",)
+
+    def _error(self, message: str, path: tuple[Any, ...]) -> ConfigError:
+        return ConfigError(message, self.source, _dotted(path), _line(self.lines, path))
+
+
+_RELATIONAL = ("n_targets", "min_start_distance", "eps_0", "eps_max")
+
+
+def _knob_of(err: Exception) -> str | None:
+    """The knob a MinefieldConfig / MinefieldCore error is about (its messages start with it)."""
+    match = re.match(r"(\w+)", str(err))
+    return match.group(1) if match and match.group(1) in ENV_KNOBS else None
+
+
+_FEASIBLE: set[MinefieldConfig] = set()
+
+
+def _check_placement(config: MinefieldConfig) -> None:
+    """Raise the core's ValueError for a field too crowded to lay out (checked once per config)."""
+    if config not in _FEASIBLE:
+        from sb3_pcdqn.envs.core import MinefieldCore
+
+        MinefieldCore(config, 1, seed=0)
+        _FEASIBLE.add(config)
+
+
+def _run_id(cell: Mapping[str, Any], seed: int) -> str:
+    parts = [f"{k.split('.')[-1]}={_slug(v)}" if k != "variant" else _slug(v) for k, v in cell.items()]
+    return "__".join([*parts, f"seed={seed}"])
+
+
+def _slug(value: Any) -> str:
+    return re.sub(r"[^A-Za-z0-9._=+-]", "_", str(value).lower() if isinstance(value, bool) else str(value))
+
+
+def _dotted(path: tuple[Any, ...]) -> str:
+    return ".".join(str(p) for p in path)
+
+
+def _line(lines: Mapping[tuple[Any, ...], int], path: tuple[Any, ...]) -> int | None:
+    while path:
+        if path in lines:
+            return lines[path]
+        path = path[:-1]
+    return None
+
+
+# --------------------------------------------------------------------------- reading YAML
+def _compose_lines(text: str, source: str) -> dict[tuple[Any, ...], int]:
+    """Map every key path of the document to its 1-based line; refuse duplicate keys."""
+    root = yaml.compose(text, Loader=yaml.SafeLoader)
+    lines: dict[tuple[Any, ...], int] = {}
+
+    def walk(node: yaml.Node, path: tuple[Any, ...]) -> None:
+        lines[path] = node.start_mark.line + 1
+        if isinstance(node, yaml.MappingNode):
+            seen: set[Any] = set()
+            for key_node, value_node in node.value:
+                key = key_node.value
+                if key in seen:
+                    raise ConfigError(f"duplicate key {key!r}", source, _dotted((*path, key)),
+                                      key_node.start_mark.line + 1)
+                seen.add(key)
+                lines[(*path, key)] = key_node.start_mark.line + 1
+                walk(value_node, (*path, key))
+                lines[(*path, key)] = key_node.start_mark.line + 1
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                walk(item, (*path, i))
+
+    if root is not None:
+        walk(root, ())
+    return lines
+
+
+def read_yaml(path: str | Path) -> tuple[Any, dict[tuple[Any, ...], int]]:
+    """Safe-load a YAML file and the line of every key; errors are :class:`ConfigError`."""
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError("no such file", source) from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"cannot read: {err}", source) from None
+    try:
+        lines = _compose_lines(text, source)
+        data = yaml.safe_load(text)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        what = " ".join(str(p) for p in (err.context, err.problem) if p)
+        raise ConfigError(f"malformed YAML: {what}", source, None, mark.line + 1 if mark else None) from None
+    except yaml.YAMLError as err:
+        raise ConfigError(f"malformed YAML: {err}", source) from None
+    return data, lines
+
+
+def load_grid(path: str | Path) -> GridConfig:
+    """Read and validate a grid file (every run is resolved once, so any bad value surfaces here)."""
+    data, lines = read_yaml(path)
+    return parse_grid(data, source=str(path), lines=lines, default_name=Path(path).stem)
+
+
+def parse_grid(data: Any, source: str = "<config>", lines: dict[tuple[Any, ...], int] | None = None,
+               default_name: str = "run") -> GridConfig:
+    """Validate a grid mapping (as read from YAML) into a :class:`GridConfig`."""
+    lines = lines or {}
+
+    def fail(message: str, *path: Any) -> ConfigError:
+        return ConfigError(message, source, _dotted(path) or None, _line(lines, path))
+
+    if data is None:
+        raise fail("the file is empty; a grid needs at least a name or a grid section")
+    if not isinstance(data, dict):
+        raise fail(f"the top level must be a mapping of {', '.join(TOP_KEYS)}, got {type(data).__name__}")
+    for key in data:
+        if key not in TOP_KEYS:
+            raise fail(f"unknown key; allowed: {', '.join(TOP_KEYS)}", key)
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9._-]+", name):
+        raise fail("must be a name of letters, digits, '.', '_' or '-'", "name")
+    env = _env_section(data.get("env"), fail, ("env",))
+    algo = _algo_section(data.get("algo"), fail, ("algo",), learner=None)
+    train = _train_section(data.get("train"), fail, ("train",))
+    variants = _variants_section(data.get("variants"), fail)
+    axes = _grid_section(data.get("grid"), fail, variants)
+    grid = GridConfig(name, env, algo, train, variants, axes, source, lines)
+    if not grid.runs():  # pragma: no cover - every axis is non-empty
+        raise fail("the grid expands to no runs", "grid")
+    return grid
+
+
+def _mapping(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise fail(f"must be a mapping, got {type(value).__name__}", *path)
+    return value
+
+
+def _env_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> dict[str, Any]:
+    env = _mapping(value, fail, path)
+    for key, v in env.items():
+        _check_env_value(key, v, fail, (*path, key))
+    try:
+        MinefieldConfig.from_kwargs(**env)
+    except ValueError as err:
+        knob = _knob_of(err)
+        raise fail(str(err), *path, *((knob,) if knob in env else ())) from None
+    except TypeError as err:  # pragma: no cover - keys are checked above
+        raise fail(str(err), *path) from None
+    return dict(env)
+
+
+def _check_env_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> None:
+    if key not in ENV_KNOBS:
+        raise fail(f"unknown env knob; known: {', '.join(ENV_KNOBS)}", *path)
+    try:
+        MinefieldConfig.from_kwargs(**{key: value})
+    except ValueError as err:
+        # a type or range error of this knob alone; limits that depend on other knobs wait for the run
+        if _knob_of(err) == key and "must be" in str(err) and key not in _RELATIONAL:
+            raise fail(str(err), *path) from None
+
+
+def _algo_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...],
+                  learner: str | None) -> dict[str, Any]:
+    algo = _mapping(value, fail, path)
+    out = {}
+    for key, v in algo.items():
+        out[key] = _check_algo_value(key, v, fail, (*path, key), learner)
+    return out
+
+
+def _check_algo_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...],
+                      learner: str | None) -> Any:
+    if key not in ALGO_SCHEMA:
+        raise fail(f"unknown algo key; known: {', '.join(ALGO_SCHEMA)}", *path)
+    (check, text), learners = ALGO_SCHEMA[key]
+    if learner is not None and learner not in learners:
+        raise fail(f"does not apply to learner {learner!r} (it applies to {', '.join(learners)})", *path)
+    try:
+        return check(value)
+    except ValueError:
+        raise fail(f"must be {text}, got {value!r}", *path) from None
+
+
+def _train_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> dict[str, Any]:
+    train = _mapping(value, fail, path)
+    for key, v in train.items():
+        _check_train_value(key, v, fail, (*path, key))
+    return dict(train)
+
+
+def _check_train_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> Any:
+    if key not in TRAIN_SCHEMA:
+        raise fail(f"unknown train key; known: {', '.join(TRAIN_SCHEMA)}", *path)
+    check, text = TRAIN_SCHEMA[key]
+    try:
+        return check(value)
+    except ValueError:
+        raise fail(f"must be {text}, got {value!r}", *path) from None
+
+
+def _variants_section(value: Any, fail: Callable[..., ConfigError]) -> dict[str, Variant]:
+    if value is None:
+        return {"pcdqn": Variant()}
+    raw = _mapping(value, fail, ("variants",))
+    if not raw:
+        raise fail("must define at least one variant", "variants")
+    variants = {}
+    for vname, spec in raw.items():
+        path = ("variants", vname)
+        if not isinstance(vname, str) or not re.fullmatch(r"[A-Za-z0-9._-]+", vname):
+            raise fail("a variant name is letters, digits, '.', '_' or '-'", *path)
+        spec = _mapping(spec, fail, path)
+        for key in spec:
+            if key not in VARIANT_KEYS:
+                raise fail(f"unknown key; allowed: {', '.join(VARIANT_KEYS)}", *path, key)
+        learner = spec.get("learner", "pcdqn")
+        if learner not in LEARNERS:
+            raise fail(f"must be one of {', '.join(LEARNERS)}, got {learner!r}", *path, "learner")
+        env = _env_section(spec.get("env"), fail, (*path, "env"))
+        algo = _algo_section(spec.get("algo"), fail, (*path, "algo"), learner)
+        variants[vname] = Variant(learner, env, algo)
+    return variants
+
+
+def _grid_section(value: Any, fail: Callable[..., ConfigError], variants: dict[str, Variant]) -> dict[str, list[Any]]:
+    raw = _mapping(value, fail, ("grid",))
+    axes: dict[str, list[Any]] = {}
+    for axis, values in raw.items():
+        path = ("grid", axis)
+        if not isinstance(values, list):
+            raise fail(f"an axis is a list of values, got {type(values).__name__}", *path)
+        if not values:
+            raise fail("an axis needs at least one value (empty grid)", *path)
+        if len({repr(v) for v in values}) != len(values):
+            raise fail("an axis lists a value twice", *path)
+        if axis == "variant":
+            for i, v in enumerate(values):
+                if v not in variants:
+                    raise fail(f"unknown variant {v!r}; defined: {', '.join(variants)}", *path, i)
+        elif axis == "seed":
+            for i, v in enumerate(values):
+                if not _is_int(v) or v < 0:
+                    raise fail(f"a seed is a non-negative integer, got {v!r}", *path, i)
+        else:
+            section, dot, key = str(axis).partition(".")
+            if not dot or section not in ("env", "algo", "train"):
+                raise fail("an axis is variant, seed, env.KNOB, algo.KEY or train.KEY", *path)
+            for i, v in enumerate(values):
+                if section == "env":
+                    _check_env_value(key, v, fail, (*path, i))
+                elif section == "algo":
+                    values[i] = _check_algo_value(key, v, fail, (*path, i), None)
+                else:
+                    values[i] = _check_train_value(key, v, fail, (*path, i))
+        axes[str(axis)] = list(values)
+    return axes
+
+
+def default_grid(**env: Any) -> GridConfig:
+    """The paper setup as a one-run grid: PCDQN, 4 agents, 16x16, 15 mines, 2000 trials, seed 0."""
+    return parse_grid({"name": "pcdqn", "env": env}, source="<defaults>", default_name="pcdqn")

@@ -1,0 +1,148 @@
+"""Run a grid: every cell x seed as its own run folder, in parallel processes, resumable.
+
+``OUT/grid.yaml`` is the resolved grid, ``OUT/runs/<run_id>/`` the runs (see :mod:`.runner`), and the
+report (:mod:`.report`) is written at the end. A rerun skips finished runs (those with ``DONE``) and
+starts unfinished ones again from scratch; a killed grid loses only the runs it had in flight.
+
+One grid process at a time may work on a folder (an exclusive lock on ``OUT/.lock``, released by
+the system when the process dies), and on Linux worker processes die with their parent, so a
+rerun never races a stray worker of a killed grid.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import multiprocessing
+import signal
+import sys
+import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sb3_pcdqn.experiments.config import ConfigError, GridConfig, RunConfig
+from sb3_pcdqn.experiments.runner import is_finished, run_one, write_atomic
+
+
+class GridBusyError(RuntimeError):
+    """Another grid process holds the output folder."""
+
+
+@dataclass
+class GridResult:
+    """What a grid call did: runs skipped as finished, runs done now, runs that failed (id -> error)."""
+
+    skipped: list[str] = field(default_factory=list)
+    done: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+    report: dict[str, Any] = field(default_factory=dict)
+
+
+@contextmanager
+def folder_lock(out_dir: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out_dir/.lock`` (raise :class:`GridBusyError` if taken)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".lock", "a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise GridBusyError(f"another grid process is working on {out_dir}") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _die_with_parent() -> None:
+    """Worker initializer: ask Linux to SIGKILL this process when its parent dies."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except OSError:  # pragma: no cover - no libc: workers may outlive a killed parent
+            pass
+
+
+def _run_in_worker(run_dict: dict[str, Any], run_dir: str) -> str:
+    run = RunConfig.from_dict(run_dict)
+    run_one(run, Path(run_dir))
+    return run.run_id
+
+
+def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: bool = True,
+             command: list[str] | None = None, report: bool = True) -> GridResult:
+    """Run every unfinished run of ``grid`` into ``out_dir`` with ``jobs`` processes, then report."""
+    if jobs < 1:
+        raise ConfigError(f"must be a positive integer, got {jobs}", key="--jobs")
+    out = Path(out_dir)
+    runs = grid.runs()
+    result = GridResult()
+    with folder_lock(out):
+        _write_grid_files(grid, out, command)
+        todo = []
+        for run in runs:
+            (result.skipped if is_finished(out / "runs" / run.run_id) else todo).append(run)
+        t0 = time.perf_counter()
+        _execute(todo, out, jobs, progress, result, total=len(runs))
+        _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
+        if report:
+            from sb3_pcdqn.experiments.report import write_report
+
+            result.report = write_report(out)
+    return result
+
+
+def _write_grid_files(grid: GridConfig, out: Path, command: list[str] | None) -> None:
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    write_atomic(out / "grid.yaml", yaml.safe_dump(grid.to_dict(), sort_keys=False))
+
+
+def _write_grid_log(out: Path, command: list[str] | None, n_runs: int, result: GridResult, wall: float) -> None:
+    """Append this invocation to ``grid.json``: command line, version, wall time, what it did."""
+    path = out / "grid.json"
+    log = json.loads(path.read_text()) if path.is_file() else {"invocations": []}
+    log["invocations"].append({
+        "command": command, "sb3_pcdqn": version("sb3-pcdqn"),
+        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"), "wall_time_s": round(wall, 1),
+        "runs": n_runs, "skipped": len(result.skipped), "done": len(result.done), "failed": sorted(result.failed),
+    })
+    write_atomic(path, json.dumps(log, indent=2) + "\n")
+
+
+def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result: GridResult, total: int) -> None:
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=total, initial=total - len(todo), unit="run", disable=not progress, file=sys.stderr)
+    try:
+        if jobs == 1:
+            for run in todo:
+                try:
+                    run_one(run, out / "runs" / run.run_id)
+                    result.done.append(run.run_id)
+                except Exception as err:  # a failed run is reported; the grid goes on
+                    result.failed[run.run_id] = f"{type(err).__name__}: {err}"
+                bar.update(1)
+            return
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_die_with_parent) as pool:
+            futures = {pool.submit(_run_in_worker, run.to_dict(), str(out / "runs" / run.run_id)): run.run_id
+                       for run in todo}
+            for future in as_completed(futures):
+                run_id = futures[future]
+                try:
+                    future.result()
+                    result.done.append(run_id)
+                except Exception as err:
+                    result.failed[run_id] = f"{type(err).__name__}: {err}"
+                bar.update(1)
+    finally:
+        bar.close()
