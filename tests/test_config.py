@@ -79,7 +79,7 @@ BAD_KNOBS: list[tuple[str, dict[str, Any], str, str]] = [
 
 # a field on which start-to-target distance 3 can (almost) never be met: on 4x4 the target must sit
 # on the rim and all 4 starts on the far rows/columns (about 0.3 % of draws succeed)
-CROWDED = dict(size=4, n_agents=4, n_targets=1, n_mines=0, min_start_distance=3)
+CROWDED = dict(size=4, n_agents=8, n_targets=1, n_mines=0, min_start_distance=3)  # 7 cells at most are far enough
 
 
 @pytest.fixture(autouse=True)

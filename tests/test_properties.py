@@ -263,3 +263,20 @@ def test_different_seeds_differ() -> None:
     _, traj_a, _ = _rollout(knobs, 1, 0, actions)
     _, traj_b, _ = _rollout(knobs, 1, 1, actions)
     assert not _same(traj_a, traj_b)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_agents=st.sampled_from([48, 64, 100]), n_targets=st.sampled_from([1, 4]))
+def test_crowded_fields_place_starts_one_by_one_with_the_invariants(seed: int, n_agents: int, n_targets: int) -> None:
+    config = MinefieldConfig(n_agents=n_agents, n_targets=n_targets, id_encoding="scalar")
+    core = MinefieldCore(config, n_worlds=3, seed=seed)
+    assert core._one_by_one  # whole-layout rejection would almost never succeed here
+    core.reset()
+    core.next_trial(np.array([0, 2]))
+    S = config.size
+    for w in range(3):
+        cells = np.concatenate([core.y[w] * S + core.x[w], core.target_y[w] * S + core.target_x[w],
+                                core.mine_y[w] * S + core.mine_x[w]])
+        assert len(set(cells.tolist())) == cells.size  # starts, targets and mines all distinct
+        cheb = np.maximum(np.abs(core.x[w] - core.own_target_x[w]), np.abs(core.y[w] - core.own_target_y[w]))
+        assert (cheb >= config.min_start_distance).all()

@@ -138,22 +138,71 @@ class MinefieldCore:
 
     # ------------------------------------------------------------------ placement
     def _check_placement_feasible(self) -> None:
-        """Refuse, before any world is built, a field where placements would almost never succeed.
+        """Choose how starts are drawn, and refuse a field where they almost never fit.
 
-        Also sizes the batch of start/target attempts drawn at once (a speed knob only).
+        Whole layouts are redrawn while at least 5% of them are valid (exactly uniform over valid
+        layouts). Below that (large teams on small fields) each start that violates the distance or
+        clashes is redrawn on its own (:meth:`_draw_starts_one_by_one`); that mode in turn needs at
+        least 5% of single draws to fit, else the field is a ``ValueError``.
         """
         n_try = 512
-        ok = self._draw_agents(_rng.hash_keys(0x5EED, np.arange(n_try, dtype=np.int64)))[-1]
-        rate = float(ok.mean())
-        if rate < _MIN_ACCEPT_RATE:
-            c = self.config
-            raise ValueError(
-                f"min_start_distance={c.min_start_distance} cannot be met reliably on a {c.size}x{c.size} "
-                f"field with {c.n_agents} agents and {c.n_targets} targets ({rate:.1%} of placements succeed; "
-                f"at least {_MIN_ACCEPT_RATE:.0%} needed): lower min_start_distance"
-            )
+        probe = _rng.hash_keys(0x5EED, np.arange(n_try, dtype=np.int64))
+        rate = float(self._draw_agents(probe)[-1].mean())
+        self._one_by_one = rate < _MIN_ACCEPT_RATE
+        if self._one_by_one:
+            targets, fits = self._draw_targets(probe)
+            cells = np.arange(self.S * self.S)
+            own = targets[:, self.agent_target[0]]
+            cheb = np.maximum(np.abs(cells[None] % self.S - own[:, None] % self.S),
+                              np.abs(cells[None] // self.S - own[:, None] // self.S))
+            far = (cheb >= self.config.min_start_distance)[fits].mean() if fits.any() else 0.0
+            single = float(far) - (self.N + self.T) / (self.S * self.S)
+            if fits.mean() < _MIN_ACCEPT_RATE or single < _MIN_ACCEPT_RATE:
+                c = self.config
+                raise ValueError(
+                    f"min_start_distance={c.min_start_distance} cannot be met reliably on a {c.size}x{c.size} "
+                    f"field with {c.n_agents} agents and {c.n_targets} targets ({max(single, 0.0):.1%} of "
+                    f"single placements succeed; at least {_MIN_ACCEPT_RATE:.0%} needed): lower min_start_distance"
+                )
+            self._attempts_per_round = int(np.clip(np.ceil(np.log(0.01) / np.log(1.0 - fits.mean() + 1e-12)), 1, 64))
+            return
         per_round = np.log(0.01) / np.log(1.0 - rate) if rate < 1.0 else 1.0
         self._attempts_per_round = int(np.clip(np.ceil(per_round), 1, 64))
+
+    def _draw_targets(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, T) distinct target cells per key, uniformly drawn, and whether each set leaves every
+        target at least as many free cells at min_start_distance as agents head for it."""
+        S, T = self.S, self.T
+        targets = np.argpartition(_rng.hash_seq(keys, S * S), T - 1, axis=1)[:, :T]
+        cells = np.arange(S * S)
+        cheb = np.maximum(np.abs(cells[None, None] % S - targets[:, :, None] % S),
+                          np.abs(cells[None, None] // S - targets[:, :, None] // S))  # (B, T, S*S)
+        room = (cheb >= self.config.min_start_distance).sum(axis=2) - T  # targets may fall in the ring
+        need = np.bincount(self.agent_target, minlength=T)
+        return targets, (room >= need[None, :]).all(axis=1)
+
+    def _draw_starts_one_by_one(self, keys: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """(B, N) starts for crowded fields: every start that is too near its target or clashes with a
+        target or another start is redrawn on its own (the lowest agent index keeps a contested cell)."""
+        B, N, S = keys.size, self.N, self.S
+        own = targets[:, self.agent_target]
+        starts = np.full((B, N), -1, dtype=np.int64)
+        pending = np.ones((B, N), dtype=bool)
+        lower = np.tri(N, k=-1, dtype=bool)[None]  # lower[0, i, j]: j < i
+        for r in range(_MAX_PLACEMENT_ATTEMPTS * 10):
+            if not pending.any():
+                return starts
+            cand = (_rng.hash_counter(keys[:, None], r * N + np.arange(N)[None, :] + 1) >> np.uint64(1))
+            cand = (cand % np.uint64(S * S)).astype(np.int64)
+            far = np.maximum(np.abs(cand % S - own % S), np.abs(cand // S - own // S)) >= self.config.min_start_distance
+            taken = (cand[:, :, None] == targets[:, None, :]).any(axis=2)
+            taken |= (cand[:, :, None] == starts[:, None, :]).any(axis=2)
+            ok = pending & far & ~taken
+            clash = ((cand[:, :, None] == cand[:, None, :]) & ok[:, None, :] & lower).any(axis=2)
+            ok &= ~clash
+            starts[ok] = cand[ok]
+            pending &= ~ok
+        raise RuntimeError("one-by-one start placement did not finish")  # pragma: no cover
 
     def _draw_agents(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One attempt per key at starts (B, N) and targets (B, T) as flat cells, and whether it is valid.
@@ -190,10 +239,32 @@ class MinefieldCore:
         The layout is uniform over all valid layouts: starts and targets are drawn by rejection
         (attempt a of trial t in world w is a pure function of (seed, w, t, a), the first valid one is
         taken), then the mines uniformly among the remaining cells. Since every valid (starts, targets)
-        leaves the same number of mine sets, this is the same law as rejecting whole layouts.
+        leaves the same number of mine sets, this is the same law as rejecting whole layouts. On fields
+        too crowded for that, starts are drawn one by one (see :meth:`_check_placement_feasible`).
         """
         A = self._attempts_per_round
         L = worlds.size
+        if self._one_by_one:
+            targets = np.empty((L, self.T), dtype=np.int64)
+            keys = np.empty(L, dtype=np.uint64)
+            pending = np.arange(L)
+            first = 0
+            while pending.size:  # targets by rejection (each needs room for its agents), then starts
+                if first >= _MAX_PLACEMENT_ATTEMPTS:  # pragma: no cover - ruled out at construction
+                    raise RuntimeError(f"target placement failed {first} times")
+                counter = (trials[pending][:, None] << 21) + np.arange(first, first + A)[None, :]
+                attempt_keys = _rng.hash_counter(self._world_keys[worlds[pending]][:, None], counter)
+                tg, fits = self._draw_targets(attempt_keys.reshape(-1))
+                fits = fits.reshape(-1, A)
+                found = fits.any(axis=1)
+                pick = (np.arange(pending.size) * A + fits.argmax(axis=1))[found]
+                targets[pending[found]] = tg[pick]
+                keys[pending[found]] = attempt_keys.reshape(-1)[pick]
+                pending = pending[~found]
+                first += A
+            starts = self._draw_starts_one_by_one(keys, targets)
+            mine_keys = _rng.hash_counter(self._world_keys[worlds], (trials << 21) + _MINE_STREAM)
+            return self._draw_mines(mine_keys, np.concatenate([starts, targets], axis=1)), starts, targets
         starts = np.empty((L, self.N), dtype=np.int64)
         targets = np.empty((L, self.T), dtype=np.int64)
         pending = np.arange(L)
