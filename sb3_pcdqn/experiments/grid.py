@@ -88,9 +88,12 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
     result = GridResult()
     with folder_lock(out):
         _write_grid_files(grid, out, command)
-        todo = []
+        todo: list[RunConfig] = []
         for run in runs:
-            (result.skipped if is_finished(out / "runs" / run.run_id) else todo).append(run)
+            if is_finished(out / "runs" / run.run_id):
+                result.skipped.append(run.run_id)
+            else:
+                todo.append(run)
         t0 = time.perf_counter()
         _execute(todo, out, jobs, progress, result, total=len(runs))
         _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
