@@ -166,16 +166,24 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from sb3_pcdqn.experiments.report import write_report
 
+    if not Path(args.folder).is_dir():
+        raise ValueError(f"{args.folder}: no such folder")
     for path in write_report(args.folder).values():
         print(f"wrote {path}")
     return 0
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from sb3_pcdqn.experiments.evaluate import evaluate
 
+    if not Path(args.zip).is_file():
+        raise ValueError(f"{args.zip}: no such file")
     result = evaluate(args.zip, trials=args.trials, seed=args.seed, csv_path=args.csv, gif_path=args.gif,
                       trust=args.trust)
     print(f"{args.zip}: {args.trials} greedy trials (seed {args.seed})")

@@ -273,7 +273,10 @@ class GridConfig:
             return ("grid", f"env.{knob}")
         if knob in self.variants[cell["variant"]].env:
             return ("variants", cell["variant"], "env", knob)
-        return ("env", knob) if knob in self.env else ("env",)
+        if knob in self.env:
+            return ("env", knob)
+        env_axes = [axis for axis in cell if axis.startswith("env.")]  # the run's own change is the likely cause
+        return ("grid", env_axes[0]) if env_axes else ("env",)
 
     def _error(self, message: str, path: tuple[Any, ...]) -> ConfigError:
         return ConfigError(message, self.source, _dotted(path), _line(self.lines, path))
