@@ -72,6 +72,13 @@ def test_load_runs_ignores_unfinished_and_sorts_by_cell_then_seed(grid: Path) ->
     assert runs[0].cell == {"variant": "dqn", "env.n_agents": 2}
 
 
+def test_cells_follow_the_order_of_the_folders_grid_yaml(grid: Path) -> None:
+    (grid / "grid.yaml").write_text("grid:\n  variant: [pcdqn, dqn]\n  seed: [0, 1]\n")
+    runs = load_runs(grid)
+    assert [(r.cell["variant"], r.seed) for r in runs] == [("pcdqn", 0), ("pcdqn", 1), ("dqn", 0), ("dqn", 1)]
+    assert list(summary_table(interval_table(runs))["variant"]) == ["pcdqn", "dqn"]
+
+
 def test_intervals_csv_matches_hand_computation(grid: Path) -> None:
     write_report(grid)
     table = pd.read_csv(grid / "intervals.csv")

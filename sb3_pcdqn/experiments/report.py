@@ -109,14 +109,37 @@ class Run:
 def load_runs(out_dir: str | Path) -> list[Run]:
     """The finished runs (those with a ``DONE`` marker) of the grid folder ``out_dir``.
 
-    Sorted by the cell's values, axis by axis in the cell's key order, then by seed. Every run must
-    have the same cell axes; a malformed config or trials.csv raises ``ValueError`` naming the run.
+    Sorted by the cell's values, axis by axis in the cell's key order, then by seed. A value listed in
+    the folder's ``grid.yaml`` sorts by its place there (so tables and plots follow the grid file);
+    other values sort by value, after those. Every run must have the same cell axes; a malformed
+    config or trials.csv raises ``ValueError`` naming the run.
     """
     runs_dir = Path(out_dir) / "runs"
     folders = sorted(p for p in runs_dir.iterdir() if (p / DONE_MARKER).is_file()) if runs_dir.is_dir() else []
     runs = [_load_run(folder) for folder in folders]
     axes = _common_axes(runs)
-    return sorted(runs, key=lambda run: (tuple(_sort_key(run.cell[a]) for a in axes), run.seed, run.run_id))
+    listed = _grid_order(Path(out_dir))
+
+    def position(axis: str, value: Any) -> tuple[int, tuple[int, Any]]:
+        values = listed.get(axis, [])
+        return (values.index(value), (0, 0)) if value in values else (len(values), _sort_key(value))
+
+    return sorted(runs, key=lambda run: (tuple(position(a, run.cell[a]) for a in axes), run.seed, run.run_id))
+
+
+def _grid_order(out_dir: Path) -> dict[str, list[Any]]:
+    """Axis values in the order the folder's ``grid.yaml`` lists them (empty without one)."""
+    path = out_dir / "grid.yaml"
+    if not path.is_file():
+        return {}
+    try:
+        grid = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError:
+        return {}
+    axes = {str(k): list(v) for k, v in (grid.get("grid") or {}).items() if isinstance(v, list)}
+    if "variant" not in axes and isinstance(grid.get("variants"), dict):
+        axes["variant"] = list(grid["variants"])
+    return axes
 
 
 def _load_run(folder: Path) -> Run:
