@@ -86,11 +86,24 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--force", action="store_true", help="replace a finished run folder")
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
+    train.add_argument("--override", action="append", default=[], metavar="FILE",
+                       help="a fragment (env/algo/train, e.g. a tuning best.yaml) laid over the config")
+
     grid = verbs.add_parser("grid", help="run every cell x seed of a grid file, resumably, then report")
     grid.add_argument("config", help="the grid YAML file (see grids/)")
+    grid.add_argument("--override", action="append", default=[], metavar="FILE",
+                      help="a fragment (env/algo/train, e.g. a tuning best.yaml) laid over the file")
     grid.add_argument("--out", help="output folder (default: reports/<grid name>)")
     grid.add_argument("--jobs", type=_positive_int, default=1, help="runs in parallel processes (default 1)")
     grid.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    tune = verbs.add_parser("tune", help="Optuna search over sigma, lambda, beta, rho, c (and RL knobs)")
+    tune.add_argument("config", help="a tune YAML file: a grid file with a search: block")
+    tune.add_argument("--out", required=True, help="output folder (study.db, trials.csv, best.yaml, PNGs)")
+    tune.add_argument("--trials", type=_positive_int, default=20, help="COMPLETE trials the study needs (default 20)")
+    tune.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
+    tune.add_argument("--storage", help="SQLAlchemy URL of a shared study (default: sqlite under --out)")
+    tune.add_argument("--study", help="study name (default: the file's name)")
 
     report = verbs.add_parser("report", help="intervals.csv, summary.csv and plots from a grid folder")
     report.add_argument("folder", help="a grid output folder")
@@ -123,7 +136,15 @@ def _train(args: argparse.Namespace) -> int:
     from sb3_pcdqn.experiments.config import default_grid, load_grid
     from sb3_pcdqn.experiments.runner import is_finished, run_one
 
-    grid = load_grid(args.config) if args.config else default_grid()
+    if args.config:
+        grid = load_grid(args.config, overrides=tuple(args.override))
+    else:
+        grid = default_grid()
+        if args.override:
+            from sb3_pcdqn.experiments.config import merge_fragments, parse_grid
+
+            data = merge_fragments({"name": "pcdqn"}, {}, "<defaults>", tuple(args.override))
+            grid = parse_grid(data, source="<defaults>", default_name="pcdqn")
     runs = grid.runs()
     variant = args.variant or runs[0].cell["variant"]
     seed = args.seed if args.seed is not None else runs[0].seed
@@ -153,7 +174,7 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from sb3_pcdqn.experiments.config import load_grid
     from sb3_pcdqn.experiments.grid import run_grid
 
-    grid = load_grid(args.config)
+    grid = load_grid(args.config, overrides=tuple(args.override))
     out = Path(args.out) if args.out else Path("reports") / grid.name
     result = run_grid(grid, out, jobs=args.jobs, progress=not args.no_progress, command=["sb3-pcdqn", *argv])
     print(f"{out}: {len(result.done)} runs done, {len(result.skipped)} already finished, {len(result.failed)} failed")
@@ -162,6 +183,20 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     for path in result.report.values():
         print(f"  wrote {path}")
     return 1 if result.failed else 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from sb3_pcdqn.experiments.tune import run_tune
+
+    result = run_tune(args.config, args.out, n_trials=args.trials, jobs=args.jobs, storage=args.storage,
+                      study_name=args.study)
+    print(f"{args.out}: {result['complete']} COMPLETE trials")
+    if "best_value" in result:
+        print(f"  best mean success {result['best_value']:.4f}: {result['best_params']}")
+    for path in result["paths"].values():
+        print(f"  wrote {path}")
+    print(f"  open the study with: {result['dashboard']}")
+    return 0
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -212,6 +247,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _grid(args, argv)
         if args.verb == "report":
             return _report(args)
+        if args.verb == "tune":
+            return _tune(args)
         return _evaluate(args)
     except (ConfigError, GridBusyError, ValueError, FileNotFoundError) as err:
         return _fail(args.verb, err)

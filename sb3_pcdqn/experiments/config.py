@@ -43,7 +43,8 @@ import yaml
 from sb3_pcdqn.envs.config import MinefieldConfig
 
 LEARNERS = ("pcdqn", "sb3_dqn", "qrdqn")
-TOP_KEYS = ("name", "env", "algo", "train", "variants", "grid")
+TOP_KEYS = ("name", "include", "env", "algo", "train", "variants", "grid")
+FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may hold
 VARIANT_KEYS = ("learner", "env", "algo")
 ENV_KNOBS = tuple(f.name for f in dataclasses.fields(MinefieldConfig))
 DEFAULT_NET_ARCH = [256]
@@ -373,10 +374,59 @@ def read_yaml(path: str | Path) -> tuple[Any, dict[tuple[Any, ...], int]]:
     return data, lines
 
 
-def load_grid(path: str | Path) -> GridConfig:
-    """Read and validate a grid file (every run is resolved once, so any bad value surfaces here)."""
+def load_grid(path: str | Path, overrides: tuple[str | Path, ...] = ()) -> GridConfig:
+    """Read and validate a grid file (every run is resolved once, so any bad value surfaces here).
+
+    ``include: FILE`` (or a list) in the file, and each of ``overrides``, name fragment files holding
+    ``env``, ``algo`` and ``train`` (such as a tuning run's ``best.yaml``). Included fragments lie
+    beneath the file's own sections, in order; overrides lie on top of them. Variants and grid axes
+    still apply over both.
+    """
     data, lines = read_yaml(path)
+    data = merge_fragments(data, lines, str(path), overrides)
     return parse_grid(data, source=str(path), lines=lines, default_name=Path(path).stem)
+
+
+def read_fragment(path: str | Path) -> dict[str, Any]:
+    """A validated fragment file: a mapping of ``env``, ``algo`` and ``train`` sections."""
+    data, lines = read_yaml(path)
+    source = str(path)
+    if not isinstance(data, dict):
+        raise ConfigError(f"a fragment is a mapping of {', '.join(FRAGMENT_KEYS)}", source, None, 1)
+    for key in data:
+        if key not in FRAGMENT_KEYS:
+            raise ConfigError(f"unknown key in a fragment; allowed: {', '.join(FRAGMENT_KEYS)}", source, str(key),
+                              _line(lines, (key,)))
+    parse_grid({k: data[k] for k in FRAGMENT_KEYS if k in data}, source=source, lines=lines)
+    return {k: dict(data.get(k) or {}) for k in FRAGMENT_KEYS}
+
+
+def merge_fragments(data: Any, lines: dict[tuple[Any, ...], int], source: str,
+                    overrides: tuple[str | Path, ...] = ()) -> Any:
+    """``data`` with its ``include`` fragments beneath and ``overrides`` on top (see :func:`load_grid`)."""
+    if not isinstance(data, dict):
+        return data
+    data = dict(data)
+    include = data.pop("include", [])
+    includes = [include] if isinstance(include, str) else include
+    if not isinstance(includes, list) or not all(isinstance(i, str) for i in includes):
+        raise ConfigError("must be a file name or a list of file names", source, "include", _line(lines, ("include",)))
+    base = Path(source).parent
+    below = [read_fragment(base / name) for name in includes]
+    above = [read_fragment(name) for name in overrides]
+    for key in FRAGMENT_KEYS:
+        own = data.get(key)
+        if own is not None and not isinstance(own, dict):
+            continue  # parse_grid reports it
+        merged: dict[str, Any] = {}
+        for fragment in below:
+            merged.update(fragment[key])
+        merged.update(own or {})
+        for fragment in above:
+            merged.update(fragment[key])
+        if merged or key in data:
+            data[key] = merged
+    return data
 
 
 def parse_grid(data: Any, source: str = "<config>", lines: dict[tuple[Any, ...], int] | None = None,

@@ -1,0 +1,452 @@
+"""Optuna tuning of the pheromone and reward knobs (sigma, lambda, beta, rho, c) and any RL knob.
+
+A tune file is a grid file (see :mod:`.config`) with a ``search:`` block and an optional ``tune:``
+block::
+
+    search:                          # default when absent: the five below
+      env.sigma: {low: 0.0, high: 1.0}
+      env.lambda_: {low: 0.0, high: 1.0}
+      env.beta: {low: 0.0, high: 1.0}
+      env.evaporation: {low: 0.001, high: 1.0}     # rho, in (0, 1]
+      env.c: {low: 0.05, high: 1.0}
+      algo.learning_rate: {low: 1.0e-4, high: 1.0e-2, log: true}
+      algo.batch_size: {choices: [32, 64, 128]}
+    tune: {sampler: tpe, pruner: median, seed: 0, objective_trials: 500, startup_trials: 5}
+
+The aliases ``sigma``, ``lambda``, ``beta``, ``rho`` and ``c`` name the env knobs. The file's
+``grid`` may only list ``seed`` (and one ``variant``): every Optuna trial trains one run per seed.
+
+Objective: the mean success over the last ``objective_trials`` training trials, averaged over the
+seeds. Every ``train.interval`` trials the success of that interval is reported (steps counted
+across the seeds in order) to the pruner (median by default).
+
+Storage: ``sqlite:///OUT/study.db`` unless ``storage`` is given (any SQLAlchemy URL, e.g.
+PostgreSQL), so that workers on several machines join one study. Workers together run the asked
+number of COMPLETE trials: before it trains, a trial counts the COMPLETE trials and the RUNNING ones
+numbered below it, and if the budget is already taken it ends as FAIL with user attribute
+``surplus``. Heartbeats mark the trial of a killed worker FAIL; Optuna's
+``RetryHeartbeatStaleTrialCallback`` (its name since Optuna 4.9, which deprecated
+``RetryFailedTrialCallback``) queues it again, and the next worker to ask runs it.
+The pruner waits for the first half of the first seed's intervals before it prunes.
+
+Outputs in OUT: ``trials.csv`` (number, state, params, value, duration), ``best.yaml`` (the best
+trial's values as a fragment that ``grid`` and ``train`` take with ``--override`` or ``include:``),
+``optimization_history.png`` and ``param_importances.png``.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.experiments.config import (
+    ALGO_SCHEMA,
+    ConfigError,
+    GridConfig,
+    RunConfig,
+    _check_placement,
+    _line,
+    merge_fragments,
+    parse_grid,
+    read_yaml,
+)
+from sb3_pcdqn.experiments.runner import build_model, write_atomic
+
+ALIASES = {"sigma": "env.sigma", "lambda": "env.lambda_", "beta": "env.beta", "rho": "env.evaporation",
+           "c": "env.c"}
+DEFAULT_SEARCH: dict[str, dict[str, Any]] = {
+    "env.sigma": {"low": 0.0, "high": 1.0},
+    "env.lambda_": {"low": 0.0, "high": 1.0},
+    "env.beta": {"low": 0.0, "high": 1.0},
+    "env.evaporation": {"low": 0.001, "high": 1.0},
+    "env.c": {"low": 0.05, "high": 1.0},
+}
+SAMPLERS = ("tpe", "random")
+PRUNERS = ("median", "none")
+TUNE_KEYS = ("sampler", "pruner", "seed", "objective_trials", "startup_trials")
+HEARTBEAT_S = 10
+GRACE_S = 30
+
+
+class SurplusTrial(Exception):
+    """The study already has its trials: this one ends as FAIL without training."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One searched knob: ``section.key`` with a float/int range or a list of choices."""
+
+    name: str
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    integer: bool = False
+    choices: tuple[Any, ...] = ()
+
+    def suggest(self, trial: optuna.Trial) -> Any:
+        if self.choices:
+            return trial.suggest_categorical(self.name, list(self.choices))
+        assert self.low is not None and self.high is not None
+        if self.integer:
+            return trial.suggest_int(self.name, int(self.low), int(self.high), log=self.log)
+        return trial.suggest_float(self.name, self.low, self.high, log=self.log)
+
+
+@dataclass(frozen=True)
+class TuneConfig:
+    """A validated tune file."""
+
+    grid: GridConfig
+    params: tuple[Param, ...]
+    sampler: str = "tpe"
+    pruner: str = "median"
+    seed: int = 0
+    objective_trials: int = 500
+    startup_trials: int = 5
+    seeds: tuple[int, ...] = (0,)
+    base: RunConfig = field(default=None)  # type: ignore[assignment]
+
+
+def load_tune(path: str | Path) -> TuneConfig:
+    """Read and validate a tune file (a grid file plus ``search`` and ``tune``)."""
+    source = str(path)
+    data, lines = read_yaml(path)
+    if not isinstance(data, dict):
+        raise ConfigError("the top level must be a mapping", source, None, 1)
+    data = merge_fragments(data, lines, source)
+    search = data.pop("search", None)
+    settings = data.pop("tune", None)
+    grid = parse_grid(data, source=source, lines=lines, default_name=Path(path).stem)
+
+    def fail(message: str, *key: Any) -> ConfigError:
+        return ConfigError(message, source, ".".join(map(str, key)) or None, _line(lines, key))
+
+    extra = [axis for axis in grid.axes if axis not in ("seed", "variant")]
+    if extra or len(grid.axes.get("variant", list(grid.variants)[:1])) != 1:
+        raise fail("a tune file's grid lists only seeds (and at most one variant)", "grid")
+    runs = grid.runs()
+    if len({r.cell["variant"] for r in runs}) != 1:
+        raise fail("a tune file needs exactly one variant (set grid.variant to one name)", "grid")
+    params = _parse_search(search, fail, runs[0])
+    settings = settings if settings is not None else {}
+    if not isinstance(settings, dict):
+        raise fail("must be a mapping", "tune")
+    for key in settings:
+        if key not in TUNE_KEYS:
+            raise fail(f"unknown key; allowed: {', '.join(TUNE_KEYS)}", "tune", key)
+    sampler = settings.get("sampler", "tpe")
+    if sampler not in SAMPLERS:
+        raise fail(f"must be one of {', '.join(SAMPLERS)}, got {sampler!r}", "tune", "sampler")
+    pruner = settings.get("pruner", "median")
+    if pruner not in PRUNERS:
+        raise fail(f"must be one of {', '.join(PRUNERS)}, got {pruner!r}", "tune", "pruner")
+    numbers = {}
+    for key, default, low in (("seed", 0, 0), ("objective_trials", 500, 1), ("startup_trials", 5, 0)):
+        value = settings.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise fail(f"must be an integer >= {low}, got {value!r}", "tune", key)
+        numbers[key] = value
+    if numbers["objective_trials"] > runs[0].train.trials:
+        raise fail(f"must be at most train.trials ({runs[0].train.trials})", "tune", "objective_trials")
+    return TuneConfig(grid, params, sampler, pruner, numbers["seed"], numbers["objective_trials"],
+                      numbers["startup_trials"], tuple(r.seed for r in runs), runs[0])
+
+
+def _parse_search(search: Any, fail: Any, run: RunConfig) -> tuple[Param, ...]:
+    if search is None:
+        search = DEFAULT_SEARCH
+    if not isinstance(search, dict) or not search:
+        raise fail("must be a mapping of knob: {low, high[, log]} or {choices: [...]}", "search")
+    params = []
+    for raw_name, spec in search.items():
+        name = str(ALIASES.get(raw_name, raw_name))
+        section, dot, key = str(name).partition(".")
+        if not dot or section not in ("env", "algo"):
+            raise fail("a searched knob is env.KNOB, algo.KEY or one of sigma, lambda, beta, rho, c",
+                       "search", raw_name)
+        if section == "env" and key not in MinefieldConfig.__dataclass_fields__:
+            raise fail("unknown env knob", "search", raw_name)
+        if section == "algo" and (key not in ALGO_SCHEMA or run.learner not in ALGO_SCHEMA[key][1]):
+            raise fail(f"not an algo key of learner {run.learner!r}", "search", raw_name)
+        if not isinstance(spec, dict):
+            raise fail("must be {low, high[, log]} or {choices: [...]}", "search", raw_name)
+        unknown = set(spec) - {"low", "high", "log", "choices"}
+        if unknown:
+            raise fail(f"unknown keys {sorted(unknown)}; allowed: low, high, log, choices", "search", raw_name)
+        if "choices" in spec:
+            choices = spec["choices"]
+            if not isinstance(choices, list) or not choices:
+                raise fail("choices must be a non-empty list", "search", raw_name, "choices")
+            param = Param(name, choices=tuple(choices))
+            for value in choices:
+                _check_value(param, value, run, fail, raw_name)
+        else:
+            low, high = spec.get("low"), spec.get("high")
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                       for v in (low, high)):
+                raise fail("low and high must be numbers", "search", raw_name)
+            if not low < high:  # type: ignore[operator]
+                raise fail(f"inverted or empty range: low {low} must be below high {high}", "search", raw_name)
+            log = spec.get("log", False)
+            if not isinstance(log, bool) or (log and low <= 0):  # type: ignore[operator]
+                raise fail("log must be true or false, and a log range needs low > 0", "search", raw_name)
+            integer = _integer_knob(section, key) and isinstance(low, int) and isinstance(high, int)
+            param = Param(name, float(low), float(high), log, integer)  # type: ignore[arg-type]
+            for value in (low, high):
+                _check_value(param, value, run, fail, raw_name)
+        params.append(param)
+    return tuple(params)
+
+
+def _integer_knob(section: str, key: str) -> bool:
+    if section == "algo":
+        return ALGO_SCHEMA[key][0][1].startswith("an integer")
+    default = getattr(MinefieldConfig(), key)
+    return isinstance(default, int) and not isinstance(default, bool)
+
+
+def _check_value(param: Param, value: Any, run: RunConfig, fail: Any, raw_name: str) -> None:
+    """Refuse a range end or choice the knob does not allow (with the file's other settings)."""
+    try:
+        _apply(run, {param.name: int(value) if param.integer else value})
+    except (ConfigError, ValueError) as err:
+        reason = err.reason if isinstance(err, ConfigError) else str(err)
+        raise fail(f"{value!r} is outside the knob's range: {reason}", "search", raw_name) from None
+
+
+def _apply(run: RunConfig, values: dict[str, Any]) -> RunConfig:
+    """``run`` with the searched values set (validated)."""
+    env, algo = dict(run.env), dict(run.algo)
+    for name, value in values.items():
+        section, _, key = name.partition(".")
+        if section == "env":
+            env[key] = value
+        else:
+            (check, text), _ = ALGO_SCHEMA[key]
+            try:
+                algo[key] = check(value)
+            except ValueError:
+                raise ConfigError(f"must be {text}, got {value!r}", key=name) from None
+    config = MinefieldConfig.from_kwargs(**env)
+    _check_placement(config)
+    return replace(run, env=config.to_dict(), algo=algo)
+
+
+# --------------------------------------------------------------------------- the objective
+class _IntervalReporter(BaseCallback):
+    """Reports each interval's success to the Optuna trial and stops training when it is pruned."""
+
+    def __init__(self, trial: optuna.Trial, interval: int, n_agents: int, step0: int) -> None:
+        super().__init__()
+        self.trial, self.interval, self.n_agents, self.step0 = trial, interval, n_agents, step0
+        self.arrived: list[int] = []
+        self.pruned = False
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            if info and "trial" in info:
+                self.arrived.append(info["trial"]["arrived"])
+                if len(self.arrived) % self.interval == 0:
+                    k = len(self.arrived) // self.interval
+                    window = self.arrived[-self.interval:]
+                    self.trial.report(sum(window) / (self.interval * self.n_agents), self.step0 + k - 1)
+                    if self.trial.should_prune():
+                        self.pruned = True
+                        return False
+        return True
+
+
+def _objective(tune: TuneConfig, budget: int) -> Any:
+    def objective(trial: optuna.Trial) -> float:
+        _refuse_surplus(trial, budget)
+        values = {p.name: p.suggest(trial) for p in tune.params}
+        base = _apply(tune.base, values)
+        n_intervals = base.train.trials // base.train.interval
+        scores = []
+        for i, seed in enumerate(tune.seeds):
+            run = replace(base, seed=seed)
+            from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+
+            env = make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=seed, **run.env)
+            model = build_model(run, env)
+            reporter = _IntervalReporter(trial, run.train.interval, run.env["n_agents"], i * n_intervals)
+            model.learn(total_trials=run.train.trials, callback=reporter)  # type: ignore[call-arg]
+            if reporter.pruned:
+                raise optuna.TrialPruned(f"pruned at interval {len(reporter.arrived) // run.train.interval}")
+            last = reporter.arrived[: run.train.trials][-tune.objective_trials:]
+            scores.append(sum(last) / (len(last) * run.env["n_agents"]))
+        return float(np.mean(scores))
+
+    return objective
+
+
+def _refuse_surplus(trial: optuna.Trial, budget: int) -> None:
+    """Raise :class:`SurplusTrial` when COMPLETE trials plus earlier RUNNING ones fill the budget."""
+    states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.RUNNING)
+    taken = sum(1 for t in trial.study.get_trials(deepcopy=False, states=states)
+                if t.state == optuna.trial.TrialState.COMPLETE or t.number < trial.number)
+    if taken >= budget:
+        trial.set_user_attr("surplus", True)
+        raise SurplusTrial(f"the study already has its {budget} trials")
+
+
+# --------------------------------------------------------------------------- running a study
+def storage_for(url: str) -> optuna.storages.RDBStorage:
+    """An RDB storage with heartbeats; a killed worker's trial is failed and queued again."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return optuna.storages.RDBStorage(
+                url, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
+                heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
+            )
+    except Exception as err:  # SQLAlchemy raises many kinds for a bad URL or an unreachable server
+        raise ConfigError(f"cannot open storage {url!r}: {type(err).__name__}: {err}".splitlines()[0],
+                          key="--storage") from None
+
+
+def _study(tune: TuneConfig, storage: str, name: str) -> optuna.Study:
+    warmup = (tune.base.train.trials // tune.base.train.interval) // 2
+    sampler: optuna.samplers.BaseSampler
+    if tune.sampler == "random":
+        sampler = optuna.samplers.RandomSampler(seed=tune.seed)
+    else:
+        sampler = optuna.samplers.TPESampler(seed=tune.seed, n_startup_trials=tune.startup_trials)
+    pruner: optuna.pruners.BasePruner = (
+        optuna.pruners.MedianPruner(n_startup_trials=tune.startup_trials, n_warmup_steps=warmup)
+        if tune.pruner == "median"
+        else optuna.pruners.NopPruner()
+    )
+    return optuna.create_study(study_name=name, storage=storage_for(storage), sampler=sampler, pruner=pruner,
+                               direction="maximize", load_if_exists=True)
+
+
+def worker(tune_path: str, storage: str, name: str, budget: int) -> int:
+    """Run trials of the study until it holds ``budget`` COMPLETE trials; returns how many this ran."""
+    import torch
+
+    torch.set_num_threads(1)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    tune = load_tune(tune_path)
+    study = _study(tune, storage, name)
+    objective = _objective(tune, budget)
+    ran = 0
+    while _count(study, optuna.trial.TrialState.COMPLETE) < budget:
+        study.optimize(objective, n_trials=1, catch=(SurplusTrial,), gc_after_trial=False)
+        last = study.get_trials(deepcopy=False)[-1]
+        if last.user_attrs.get("surplus"):
+            break
+        ran += 1
+    return ran
+
+
+def _count(study: optuna.Study, state: optuna.trial.TrialState) -> int:
+    return len(study.get_trials(deepcopy=False, states=(state,)))
+
+
+def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, jobs: int = 1,
+             storage: str | None = None, study_name: str | None = None, progress: bool = True) -> dict[str, Any]:
+    """Optimise the study with ``jobs`` local workers until it has ``n_trials`` COMPLETE trials; write outputs."""
+    tune = load_tune(tune_path)
+    if n_trials < 1 or jobs < 1:
+        raise ConfigError("must be positive integers", key="--trials/--jobs")
+    out = Path(out_dir)
+    url = storage or f"sqlite:///{(out / 'study.db').resolve()}"
+    name = study_name or tune.grid.name
+    if storage:
+        storage_for(url)  # fail early on a bad URL, before anything is written
+    out.mkdir(parents=True, exist_ok=True)
+    _study(tune, url, name)  # create the study once, before the workers race for it
+    if jobs == 1:
+        worker(str(tune_path), url, name, n_trials)
+    else:
+        context = multiprocessing.get_context("spawn")
+        procs = [context.Process(target=worker, args=(str(tune_path), url, name, n_trials)) for _ in range(jobs)]
+        for proc in procs:
+            proc.start()
+        for proc in procs:
+            proc.join()
+    study = optuna.load_study(study_name=name, storage=storage_for(url))
+    return write_outputs(study, tune, out, url)
+
+
+def write_outputs(study: optuna.Study, tune: TuneConfig, out: Path, url: str) -> dict[str, Any]:
+    """trials.csv, best.yaml and the two PNGs; returns their paths and the best value."""
+    import pandas as pd
+
+    rows = []
+    for t in study.get_trials(deepcopy=False):
+        row: dict[str, Any] = {"number": t.number, "state": t.state.name}
+        row.update({f"params_{k}": v for k, v in t.params.items()})
+        row["value"] = t.value
+        row["duration_s"] = t.duration.total_seconds() if t.duration else None
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    paths: dict[str, Any] = {"trials": out / "trials.csv"}
+    write_atomic(paths["trials"], frame.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
+    complete = [t for t in study.get_trials(deepcopy=False) if t.state == optuna.trial.TrialState.COMPLETE]
+    result: dict[str, Any] = {"paths": paths, "complete": len(complete), "dashboard": f"optuna-dashboard {url}"}
+    if complete:
+        best = study.best_trial
+        fragment: dict[str, dict[str, Any]] = {"env": {}, "algo": {}}
+        for name, value in best.params.items():
+            section, _, key = name.partition(".")
+            fragment[section][key] = value
+        text = (f"# best trial {best.number} of study {study.study_name!r}: mean success {best.value:.4f}\n"
+                f"# (use with: sb3-pcdqn grid FILE --override best.yaml, or include: best.yaml)\n")
+        paths["best"] = out / "best.yaml"
+        write_atomic(paths["best"], text + yaml.safe_dump({k: v for k, v in fragment.items() if v}, sort_keys=True))
+        result["best_value"], result["best_params"] = best.value, dict(best.params)
+        paths.update(_plots(study, out))
+    return result
+
+
+def _plots(study: optuna.Study, out: Path) -> dict[str, Path]:
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from optuna.visualization import matplotlib as ovm
+
+    paths = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # optuna marks its matplotlib plots experimental
+        ax = ovm.plot_optimization_history(study)
+        ax.set_xlabel("trial")
+        ax.set_ylabel("mean success (last trials of training)")
+        paths["history"] = _save(ax.figure, out / "optimization_history.png")
+        complete = [t for t in study.get_trials(deepcopy=False) if t.state == optuna.trial.TrialState.COMPLETE]
+        if len(complete) >= 2 and len(study.best_trial.params) >= 1:
+            try:
+                ax = ovm.plot_param_importances(study)
+                paths["importances"] = _save(ax.figure, out / "param_importances.png")
+            except (RuntimeError, ValueError, ZeroDivisionError) as err:  # e.g. every value equal
+                print(f"parameter importances not plotted: {err}", file=sys.stderr)
+    return paths
+
+
+def _save(figure: Any, path: Path) -> Path:
+    import io
+
+    figure.set_size_inches(6.4, 4.0)
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=150)
+    write_atomic(path, buffer.getvalue())
+    import matplotlib.pyplot as plt
+
+    plt.close(figure)
+    return path
