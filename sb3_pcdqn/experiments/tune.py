@@ -11,7 +11,7 @@ block::
       env.c: {low: 0.05, high: 1.0}
       algo.learning_rate: {low: 1.0e-4, high: 1.0e-2, log: true}
       algo.batch_size: {choices: [32, 64, 128]}
-    tune: {sampler: tpe, pruner: median, seed: 0, objective_trials: 500, startup_trials: 5}
+    tune: {sampler: tpe, pruner: median, seed: 0, objective_trials: 500, startup_trials: 5, heartbeat_s: 10}
 
 The aliases ``sigma``, ``lambda``, ``beta``, ``rho`` and ``c`` name the env knobs. The file's
 ``grid`` may only list ``seed`` (and one ``variant``): every Optuna trial trains one run per seed.
@@ -26,7 +26,8 @@ number of COMPLETE trials: before it trains, a trial counts the COMPLETE trials 
 numbered below it, and if the budget is already taken it ends as FAIL with user attribute
 ``surplus``. Heartbeats mark the trial of a killed worker FAIL; Optuna's
 ``RetryHeartbeatStaleTrialCallback`` (its name since Optuna 4.9, which deprecated
-``RetryFailedTrialCallback``) queues it again, and the next worker to ask runs it.
+``RetryFailedTrialCallback``) queues it again, and the next worker to ask runs it. A trial's
+heartbeat beats every ``heartbeat_s`` seconds and goes stale after three missed beats.
 The pruner waits for the first half of the first seed's intervals before it prunes.
 
 Outputs in OUT: ``trials.csv`` (number, state, params, value, duration), ``best.yaml`` (the best
@@ -73,9 +74,7 @@ DEFAULT_SEARCH: dict[str, dict[str, Any]] = {
 }
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "none")
-TUNE_KEYS = ("sampler", "pruner", "seed", "objective_trials", "startup_trials")
-HEARTBEAT_S = 10
-GRACE_S = 30
+TUNE_KEYS = ("sampler", "pruner", "seed", "objective_trials", "startup_trials", "heartbeat_s")
 
 
 class SurplusTrial(Exception):
@@ -113,6 +112,7 @@ class TuneConfig:
     seed: int = 0
     objective_trials: int = 500
     startup_trials: int = 5
+    heartbeat_s: int = 10
     seeds: tuple[int, ...] = (0,)
     base: RunConfig = field(default=None)  # type: ignore[assignment]
 
@@ -151,7 +151,8 @@ def load_tune(path: str | Path) -> TuneConfig:
     if pruner not in PRUNERS:
         raise fail(f"must be one of {', '.join(PRUNERS)}, got {pruner!r}", "tune", "pruner")
     numbers = {}
-    for key, default, low in (("seed", 0, 0), ("objective_trials", 500, 1), ("startup_trials", 5, 0)):
+    for key, default, low in (("seed", 0, 0), ("objective_trials", 500, 1), ("startup_trials", 5, 0),
+                              ("heartbeat_s", 10, 1)):
         value = settings.get(key, default)
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise fail(f"must be an integer >= {low}, got {value!r}", "tune", key)
@@ -159,7 +160,7 @@ def load_tune(path: str | Path) -> TuneConfig:
     if numbers["objective_trials"] > runs[0].train.trials:
         raise fail(f"must be at most train.trials ({runs[0].train.trials})", "tune", "objective_trials")
     return TuneConfig(grid, params, sampler, pruner, numbers["seed"], numbers["objective_trials"],
-                      numbers["startup_trials"], tuple(r.seed for r in runs), runs[0])
+                      numbers["startup_trials"], numbers["heartbeat_s"], tuple(r.seed for r in runs), runs[0])
 
 
 def _parse_search(search: Any, fail: Any, run: RunConfig) -> tuple[Param, ...]:
@@ -301,7 +302,7 @@ def _refuse_surplus(trial: optuna.Trial, budget: int) -> None:
 
 
 # --------------------------------------------------------------------------- running a study
-def storage_for(url: str) -> optuna.storages.RDBStorage:
+def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
     """An RDB storage with heartbeats; a killed worker's trial is failed and queued again."""
     import warnings
 
@@ -309,7 +310,7 @@ def storage_for(url: str) -> optuna.storages.RDBStorage:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             return optuna.storages.RDBStorage(
-                url, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
+                url, heartbeat_interval=heartbeat_s, grace_period=3 * heartbeat_s,
                 heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
             )
     except Exception as err:  # SQLAlchemy raises many kinds for a bad URL or an unreachable server
@@ -329,7 +330,8 @@ def _study(tune: TuneConfig, storage: str, name: str) -> optuna.Study:
         if tune.pruner == "median"
         else optuna.pruners.NopPruner()
     )
-    return optuna.create_study(study_name=name, storage=storage_for(storage), sampler=sampler, pruner=pruner,
+    return optuna.create_study(study_name=name, storage=storage_for(storage, tune.heartbeat_s), sampler=sampler,
+                               pruner=pruner,
                                direction="maximize", load_if_exists=True)
 
 
