@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="a fragment (env/algo/train, e.g. a tuning best.yaml) laid over the file")
     grid.add_argument("--out", help="output folder (default: reports/<grid name>)")
     grid.add_argument("--jobs", type=_positive_int, default=1, help="runs in parallel processes (default 1)")
+    grid.add_argument("--storage", help="SQLAlchemy URL (e.g. PostgreSQL) of a grid shared by several workers")
+    grid.add_argument("--study", help="study name in the storage (default: grid-<name>)")
     grid.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
     tune = verbs.add_parser("tune", help="Optuna search over sigma, lambda, beta, rho, c (and RL knobs)")
@@ -176,7 +178,8 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
     grid = load_grid(args.config, overrides=tuple(args.override))
     out = Path(args.out) if args.out else Path("reports") / grid.name
-    result = run_grid(grid, out, jobs=args.jobs, progress=not args.no_progress, command=["sb3-pcdqn", *argv])
+    result = run_grid(grid, out, jobs=args.jobs, progress=not args.no_progress, command=["sb3-pcdqn", *argv],
+                      storage=args.storage, study_name=args.study)
     print(f"{out}: {len(result.done)} runs done, {len(result.skipped)} already finished, {len(result.failed)} failed")
     for run_id, error in sorted(result.failed.items()):
         print(f"  failed {run_id}: {error}", file=sys.stderr)

@@ -7,6 +7,12 @@ starts unfinished ones again from scratch; a killed grid loses only the runs it 
 One grid process at a time may work on a folder (an exclusive lock on ``OUT/.lock``, released by
 the system when the process dies), and on Linux worker processes die with their parent, so a
 rerun never races a stray worker of a killed grid.
+
+Several machines share a grid through an Optuna RDB storage (``storage``, e.g. PostgreSQL) and a
+shared output folder: the first worker creates the study ``grid-<name>`` and queues one WAITING trial
+per run; every worker then takes queued trials, which the storage hands out one at a time, so each
+run goes to exactly one worker. A killed worker's run goes stale by heartbeat and is queued again.
+The folder lock is then held only while grid files and the report are written.
 """
 
 from __future__ import annotations
@@ -79,11 +85,17 @@ def _run_in_worker(run_dict: dict[str, Any], run_dir: str) -> str:
 
 
 def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: bool = True,
-             command: list[str] | None = None, report: bool = True) -> GridResult:
-    """Run every unfinished run of ``grid`` into ``out_dir`` with ``jobs`` processes, then report."""
+             command: list[str] | None = None, report: bool = True, storage: str | None = None,
+             study_name: str | None = None) -> GridResult:
+    """Run every unfinished run of ``grid`` into ``out_dir`` with ``jobs`` processes, then report.
+
+    With ``storage`` (an SQLAlchemy URL) this process is one worker of a grid shared through it.
+    """
     if jobs < 1:
         raise ConfigError(f"must be a positive integer, got {jobs}", key="--jobs")
     out = Path(out_dir)
+    if storage:
+        return _run_shared(grid, out, storage, study_name or f"grid-{grid.name}", progress, command, report)
     runs = grid.runs()
     result = GridResult()
     with folder_lock(out):
@@ -98,6 +110,82 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
         _execute(todo, out, jobs, progress, result, total=len(runs))
         _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
         if report:
+            from sb3_pcdqn.experiments.report import write_report
+
+            result.report = write_report(out)
+    return result
+
+
+@contextmanager
+def _brief_lock(out_dir: Path) -> Iterator[None]:
+    """Wait for the folder lock (shared grids hold it only to write grid files and the report)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".lock", "a+") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: bool,
+                command: list[str] | None, report: bool) -> GridResult:
+    import optuna
+
+    from sb3_pcdqn.experiments.tune import SurplusTrial, storage_for
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)  # a surplus trial is an expected FAIL, not news
+    runs = grid.runs()
+    ids = [r.run_id for r in runs]
+    rdb = storage_for(storage)
+    try:
+        study = optuna.create_study(study_name=name, storage=rdb, load_if_exists=False)
+        for i in range(len(runs)):
+            study.enqueue_trial({"run": i})
+        study.set_user_attr("run_ids", ids)
+    except optuna.exceptions.DuplicatedStudyError:
+        study = optuna.load_study(study_name=name, storage=rdb)
+        deadline = time.monotonic() + 120.0
+        while "run_ids" not in study.user_attrs and time.monotonic() < deadline:
+            time.sleep(0.5)  # the creating worker is still queueing the runs
+    if study.user_attrs.get("run_ids") != ids:
+        raise ConfigError(f"study {name!r} in the storage holds another grid; pass another --study", key="--study")
+    with _brief_lock(out):
+        _write_grid_files(grid, out, command)
+    result = GridResult()
+
+    def objective(trial: optuna.Trial) -> float:
+        frozen = next(t for t in trial.study.get_trials(deepcopy=False) if t.number == trial.number)
+        if "fixed_params" not in frozen.system_attrs:  # not one of the queued runs: the queue is empty
+            trial.set_user_attr("surplus", True)
+            raise SurplusTrial("every run of the grid is taken")
+        run = runs[trial.suggest_int("run", 0, len(runs) - 1)]
+        trial.set_user_attr("run_id", run.run_id)
+        if is_finished(out / "runs" / run.run_id):
+            result.skipped.append(run.run_id)
+        else:
+            try:
+                run_one(run, out / "runs" / run.run_id)
+            except Exception as err:
+                result.failed[run.run_id] = f"{type(err).__name__}: {err}"
+                raise
+            result.done.append(run.run_id)
+        return 0.0
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(runs), unit="run", disable=not progress, file=sys.stderr)
+    t0 = time.perf_counter()
+    while True:
+        before = len(result.done) + len(result.skipped) + len(result.failed)
+        study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False)
+        if len(result.done) + len(result.skipped) + len(result.failed) == before:
+            break  # the queue is empty (or the objective failed before taking a run)
+        bar.update(1)
+    bar.close()
+    with _brief_lock(out):
+        _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
+        if report and all(is_finished(out / "runs" / i) for i in ids):
             from sb3_pcdqn.experiments.report import write_report
 
             result.report = write_report(out)

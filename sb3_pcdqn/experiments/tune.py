@@ -340,7 +340,7 @@ def worker(tune_path: str, storage: str, name: str, budget: int) -> int:
     import torch
 
     torch.set_num_threads(1)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    optuna.logging.set_verbosity(optuna.logging.ERROR)  # a surplus trial is an expected FAIL, not news
     tune = load_tune(tune_path)
     study = _study(tune, storage, name)
     objective = _objective(tune, budget)
