@@ -304,18 +304,27 @@ def _refuse_surplus(trial: optuna.Trial, budget: int) -> None:
 # --------------------------------------------------------------------------- running a study
 def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
     """An RDB storage with heartbeats; a killed worker's trial is failed and queued again."""
+    import time
     import warnings
 
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            return optuna.storages.RDBStorage(
-                url, heartbeat_interval=heartbeat_s, grace_period=3 * heartbeat_s,
-                heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
-            )
-    except Exception as err:  # SQLAlchemy raises many kinds for a bad URL or an unreachable server
-        raise ConfigError(f"cannot open storage {url!r}: {type(err).__name__}: {err}".splitlines()[0],
-                          key="--storage") from None
+    import sqlalchemy.exc
+
+    last: Exception | None = None
+    for attempt in range(5):  # workers starting together race to create the tables: try again
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.storages.RDBStorage(
+                    url, heartbeat_interval=heartbeat_s, grace_period=3 * heartbeat_s,
+                    heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
+                )
+        except Exception as err:  # SQLAlchemy raises many kinds for a bad URL or an unreachable server
+            last = err
+            if not isinstance(err, sqlalchemy.exc.DBAPIError) or "authentication" in str(err):
+                break  # a malformed URL, an unknown dialect, a bad password: trying again will not help
+            time.sleep(0.5 * (attempt + 1))
+    raise ConfigError(f"cannot open storage {url!r}: {type(last).__name__}: {last}".splitlines()[0],
+                      key="--storage") from None
 
 
 def _study(tune: TuneConfig, storage: str, name: str) -> optuna.Study:
