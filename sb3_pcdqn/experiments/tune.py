@@ -323,8 +323,20 @@ def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
             if not isinstance(err, sqlalchemy.exc.DBAPIError) or "authentication" in str(err):
                 break  # a malformed URL, an unknown dialect, a bad password: trying again will not help
             time.sleep(0.5 * (attempt + 1))
-    raise ConfigError(f"cannot open storage {url!r}: {type(last).__name__}: {last}".splitlines()[0],
+    shown = _hide_password(url)
+    reason = str(last).replace(url, shown)
+    raise ConfigError(f"cannot open storage {shown!r}: {type(last).__name__}: {reason}".splitlines()[0],
                       key="--storage") from None
+
+
+def _hide_password(url: str) -> str:
+    """The URL with its password masked, for messages."""
+    try:
+        import sqlalchemy
+
+        return str(sqlalchemy.engine.make_url(url).render_as_string(hide_password=True))
+    except Exception:  # not a URL SQLAlchemy can parse: nothing to hide
+        return url
 
 
 def _study(tune: TuneConfig, storage: str, name: str) -> optuna.Study:
