@@ -84,7 +84,7 @@ class PCDQN(TrialBudgetMixin, DQN):
         self,
         policy: str | type[DuelingDQNPolicy],
         env: GymEnv | str,
-        learning_rate: float | Schedule = 5e-4,
+        learning_rate: float | Schedule = 1.85e-3,  # tuned with the env knobs: reports/tune/best.yaml
         buffer_size: int = 100_000,
         learning_starts: int = 1_000,
         batch_size: int = 64,

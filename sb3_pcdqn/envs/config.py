@@ -4,9 +4,10 @@ Every knob of the world (SPEC section 2) and of the digital pheromone medium (se
 one frozen dataclass, :class:`MinefieldConfig`. ``validate()`` checks each knob against its allowed
 range and raises ``ValueError`` naming the knob and the range, so a bad value never reaches a world.
 
-The reward weights ``sigma``, ``lambda_`` and ``beta`` (eq. 12-14), the evaporation rate ``evaporation`` (rho) and
-the Gaussian width ``c`` are provisional defaults picked by hand for the 16x16 task; they are the
-values tuning replaces.
+The reward weights ``sigma``, ``lambda_`` and ``beta`` (eq. 12-14), the evaporation rate ``evaporation`` (rho),
+the Gaussian width ``c`` and the turn and stop penalties default to the best trial of a 60-trial Optuna
+study on the paper's task (``reports/tune/``: ``sb3-pcdqn tune reports/tune/tune-short.yaml --out
+reports/tune --trials 60 --jobs 2``, 2 seeds x 800 training trials), rounded to 3 significant digits.
 """
 
 from __future__ import annotations
@@ -63,21 +64,23 @@ class MinefieldConfig:
     actions: str = "compass8"
     min_start_distance: int = 4
     id_encoding: str = "onehot"
-    turn_penalty: float = 0.05
-    stop_penalty: float = 0.1
-    sigma: float = 0.1
-    lambda_: float = 0.1
-    beta: float = 0.1
+    # tuned: reports/tune/best.yaml (60-trial Optuna study, `sb3-pcdqn tune reports/tune/tune-short.yaml`),
+    # rounded to 3 significant digits
+    turn_penalty: float = 0.0538
+    stop_penalty: float = 0.0624
+    sigma: float = 0.0241
+    lambda_: float = 0.268
+    beta: float = 0.160
     pheromone: bool = True
     deposit: str = "arrival"
-    evaporation: float = 0.1
+    evaporation: float = 0.862
     diffusion: float = 0.05
     eps_0: float = 1.0
     eps_min: float = 0.0
     eps_max: float = 10.0
     gauss_a: float = 1.0
     gauss_b: float = 0.0
-    c: float = 0.25
+    c: float = 0.232  # tuned (see turn_penalty)
     attractor_rule: str = "argmax"
 
     @classmethod
