@@ -20,12 +20,11 @@ from stable_baselines3 import DQN
 
 from sb3_pcdqn import PCDQN, make_minefield_vec_env
 from sb3_pcdqn.experiments.evaluate import (
-    CONFIG_MEMBER,
-    TRIAL_COLUMNS,
     evaluate,
     load_policy,
     read_run_config,
 )
+from sb3_pcdqn.experiments.runner import CONFIG_MEMBER, TRIAL_COLUMNS
 
 ENV: dict[str, Any] = {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20}
 COMMON: dict[str, Any] = {"learning_starts": 100, "buffer_size": 2_000, "batch_size": 32, "target_update_interval": 100}

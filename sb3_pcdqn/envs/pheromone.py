@@ -202,12 +202,3 @@ class PheromoneField:
         level[found_w, found_k] = vals[rows[found], choice[found]]
         has[found_w, found_k] = True
         return ax, ay, level, has
-
-    def candidate_scores(self, world: int, x: int, y: int) -> dict[tuple[int, int], float]:
-        """D(d_ij) * eps_j for every candidate node (x_j, y_j) of an agent at (x, y) in ``world``."""
-        out: dict[tuple[int, int], float] = {}
-        for dx, dy, dval in zip(self._disc_dx, self._disc_dy, self._disc_d):
-            jx, jy = x + int(dx), y + int(dy)
-            if 0 <= jx < self.size and 0 <= jy < self.size and self._eps[world, jy, jx] > self.eps_min:
-                out[(jx, jy)] = float(dval * self._eps[world, jy, jx])
-        return out

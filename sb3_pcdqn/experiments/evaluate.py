@@ -27,11 +27,9 @@ from the YAML config (``yaml.safe_load``) and its weights are read from ``policy
 
 from __future__ import annotations
 
-import csv
 import io
 import os
 import pickle
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Callable, Mapping
@@ -49,14 +47,13 @@ from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.render import _AGENTS, render_world
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.evaluation import outcome_rates, run_trials
+from sb3_pcdqn.experiments.config import LEARNERS
+from sb3_pcdqn.experiments.runner import CONFIG_MEMBER, trials_csv, write_atomic
 
-CONFIG_MEMBER = "sb3_pcdqn.yaml"
 """Name of the zip member holding the run's config."""
 FALLBACK_CONFIG = "config.yaml"
 """The run folder's config, read when the zip has no :data:`CONFIG_MEMBER`."""
 POLICY_MEMBER = "policy.pth"
-LEARNERS = ("pcdqn", "sb3_dqn", "qrdqn")
-TRIAL_COLUMNS = ("trial", "world", "steps", "arrived", "hit_mine", "collision", "timeout", "team_return")
 """Columns of the trials CSV (the runner's ``trials.csv`` layout)."""
 
 _DEFAULT_NET_ARCH = [256]
@@ -296,35 +293,14 @@ def evaluate(zip_path: str | os.PathLike[str], trials: int, seed: int | None,
     policy = load_policy(zip_path, env, trust=trust)
     records = run_trials(policy, env, trials, seed=seed)
     if csv_path is not None:
-        _write_trials_csv(records, Path(csv_path))
+        Path(csv_path).parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(Path(csv_path), trials_csv(records))
     if gif_path is not None:
         _write_gif(policy, config, seed, min(trials, _GIF_TRIALS), Path(gif_path))
     return {"rates": outcome_rates(records), "records": records}
 
 
 # ---------------------------------------------------------------------------- outputs
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write through a temporary file in ``path``'s folder, then ``os.replace`` it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with open(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _write_trials_csv(records: list[dict[str, Any]], path: Path) -> None:
-    text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(TRIAL_COLUMNS)
-    for r in records:
-        writer.writerow([r["index"], *(r[c] for c in TRIAL_COLUMNS[1:-1]), f"{r['team_return']:.6f}"])
-    _atomic_write(path, text.getvalue().encode())
-
-
 def _write_gif(policy: BasePolicy, config: Mapping[str, Any], seed: int | None, n_trials: int, path: Path) -> None:
     """Animate world 0 of a one-world env with ``seed`` (the trials ``run_trials`` replays with it).
 
@@ -382,4 +358,5 @@ def _write_gif(policy: BasePolicy, config: Mapping[str, Any], seed: int | None, 
 
     gif = io.BytesIO()
     frames[0].save(gif, format="GIF", save_all=True, append_images=frames[1:], duration=durations, loop=0)
-    _atomic_write(path, gif.getvalue())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(path, gif.getvalue())

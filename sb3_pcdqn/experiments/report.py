@@ -47,6 +47,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy import stats
 
+from sb3_pcdqn.experiments.runner import DONE, TRIAL_COLUMNS
+
 __all__ = [
     "Run",
     "load_runs",
@@ -57,7 +59,6 @@ __all__ = [
     "write_report",
 ]
 
-TRIAL_COLUMNS = ("trial", "world", "steps", "arrived", "hit_mine", "collision", "timeout", "team_return")
 """The header of a run's ``trials.csv``; one row per trial, trials numbered 0, 1, 2, ... in order."""
 
 RATES = {"success": "arrived", "hit_mine": "hit_mine", "timeout": "timeout", "collision": "collision"}
@@ -76,7 +77,6 @@ BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 20_240_617
 CI_LEVEL = 0.95
 FLOAT_FORMAT = "%.10g"  # CSV floats: deterministic, exact for the rates of any practical interval
-DONE_MARKER = "DONE"
 
 _RESERVED = {"run_id", "seed", *INTERVAL_COLUMNS, *SUMMARY_COLUMNS}
 _TOLERANCE = 1e-9  # success >= 0.9 survives a round trip through the CSV
@@ -115,7 +115,7 @@ def load_runs(out_dir: str | Path) -> list[Run]:
     config or trials.csv raises ``ValueError`` naming the run.
     """
     runs_dir = Path(out_dir) / "runs"
-    folders = sorted(p for p in runs_dir.iterdir() if (p / DONE_MARKER).is_file()) if runs_dir.is_dir() else []
+    folders = sorted(p for p in runs_dir.iterdir() if (p / DONE).is_file()) if runs_dir.is_dir() else []
     runs = [_load_run(folder) for folder in folders]
     axes = _common_axes(runs)
     listed = _grid_order(Path(out_dir))
