@@ -1,13 +1,14 @@
 # More agents and larger fields at the paper's mine density (15 mines per 256 cells): 4, 16 and 64
 # agents on 16x16, 32x32 and 64x64 fields, pheromone on and off, three seeds. Agent ids are one
-# scalar (a one-hot over 64 agents would dominate the observation).
+# scalar (a one-hot over 64 agents would dominate the observation). A trial's length grows with the
+# field's side (30 steps per 16 cells), so that a far target stays as reachable as on the paper's field.
 name: scale
 env: {id_encoding: scalar}
 train: {trials: 1000, interval: 100, n_worlds: 1}
 variants:
-  field16: {env: {size: 16, n_mines: 15}}
-  field32: {env: {size: 32, n_mines: 60}}
-  field64: {env: {size: 64, n_mines: 240}}
+  field16: {env: {size: 16, n_mines: 15, max_steps: 30}}
+  field32: {env: {size: 32, n_mines: 60, max_steps: 60}}
+  field64: {env: {size: 64, n_mines: 240, max_steps: 120}}
 grid:
   variant: [field16, field32, field64]
   env.n_agents: [4, 16, 64]

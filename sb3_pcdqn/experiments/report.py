@@ -9,6 +9,8 @@ read. :func:`write_report` writes, each file atomically:
 ``summary.csv``                   :func:`summary_table`: one row per cell, statistics over seeds
 ``fig8_outcomes.png``             :func:`plot_outcomes`: outcome rates vs trials, a panel per cell
 ``fig9_accumulated_reward.png``   :func:`plot_accumulated_reward`: accumulated return, cells overlaid
+``scaling.csv``, ``scaling.png``  only with an ``env.n_agents`` axis: success and throughput vs agents
+                                  (:mod:`.scaling`)
 ================================  ============================================================
 
 A *cell* is one point of the grid without its seed (e.g. ``{variant: pcdqn}``); its runs, one per
@@ -47,6 +49,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy import stats
 
+from sb3_pcdqn.experiments import scaling
 from sb3_pcdqn.experiments.runner import DONE, TRIAL_COLUMNS
 
 __all__ = [
@@ -442,9 +445,10 @@ def write_report(out_dir: str | Path, dest: str | Path | None = None) -> dict[st
     """Write the report of the grid folder ``out_dir`` into ``dest`` (default ``out_dir``); returns the paths.
 
     Keys: ``intervals`` (intervals.csv), ``summary`` (summary.csv), ``fig8`` (fig8_outcomes.png),
-    ``fig9`` (fig9_accumulated_reward.png). Each file is written to a temporary file in its folder
-    and moved into place, so a reader never sees half a file. CSV floats use :data:`FLOAT_FORMAT`
-    and empty fields for NaN; two reports of the same runs give the same bytes.
+    ``fig9`` (fig9_accumulated_reward.png), and for a grid with an ``env.n_agents`` axis ``scaling``
+    (scaling.csv) and ``scaling_plot`` (scaling.png), see :mod:`.scaling`. Each file is written to
+    a temporary file in its folder and moved into place, so a reader never sees half a file. CSV
+    floats use :data:`FLOAT_FORMAT` and empty fields for NaN; two reports of the same runs give the same bytes.
 
     Raises ``ValueError`` when ``out_dir`` has no finished runs, or none with a complete interval.
     """
@@ -469,6 +473,11 @@ def write_report(out_dir: str | Path, dest: str | Path | None = None) -> dict[st
     _write_atomic(paths["summary"], lambda tmp: _write_csv(summary, tmp))
     _write_atomic(paths["fig8"], lambda tmp: plot_outcomes(intervals, tmp))
     _write_atomic(paths["fig9"], lambda tmp: plot_accumulated_reward(intervals, tmp))
+    if scaling.has_scaling_axis(intervals):
+        table = scaling.scaling_table(out_dir, intervals)
+        paths["scaling"], paths["scaling_plot"] = folder / "scaling.csv", folder / "scaling.png"
+        _write_atomic(paths["scaling"], lambda tmp: _write_csv(table, tmp))
+        _write_atomic(paths["scaling_plot"], lambda tmp: scaling.plot_scaling(table, tmp))
     return paths
 
 

@@ -1,0 +1,138 @@
+"""How a grid's results and training cost grow with the number of agents: ``scaling.csv``, ``scaling.png``.
+
+:func:`~sb3_pcdqn.experiments.report.write_report` adds these two files when the grid has an
+``env.n_agents`` axis with more than one value (``grids/scale.yaml``). A *line* is one combination of
+the other cell axes (e.g. ``variant=field32, env.pheromone=True``); its points are its cells, one per
+number of agents.
+
+Columns of ``scaling.csv`` after the cell axes (statistics over the cell's seeds):
+
+=====================  =========================================================================
+``seeds``              runs of the cell
+``final_success``      mean of the seeds' last-interval success
+``final_success_ci``   half-width of its t-based 95% CI, ``t(0.975, n-1) * sd / sqrt(n)`` (0 for 1 seed)
+``wall_time_s``        mean training wall time of a run (``run.json``), learning included
+``agent_steps_per_s``  mean of ``timesteps / wall_time_s``: agent slots stepped per second of training
+``steps_per_s``        ``agent_steps_per_s / (n_worlds * n_agents)``: VecEnv steps (one gradient step
+                       each with the default ``train_freq=1``) per second
+``us_per_agent_step``  ``1e6 / agent_steps_per_s``
+=====================  =========================================================================
+
+Wall times come from the machine that ran the grid, with as many runs at once as ``--jobs``: compare
+them within one report, not across machines.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+from scipy import stats
+
+AXIS = "env.n_agents"
+SCALING_COLUMNS = ("seeds", "final_success", "final_success_ci", "wall_time_s", "agent_steps_per_s",
+                   "steps_per_s", "us_per_agent_step")
+
+
+def has_scaling_axis(intervals: pd.DataFrame) -> bool:
+    """Whether the interval table has an ``env.n_agents`` cell axis with more than one value."""
+    columns = list(intervals.columns)
+    axes = columns[columns.index("run_id") + 1 : columns.index("seed")]
+    return AXIS in axes and intervals[AXIS].nunique() > 1
+
+
+def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
+    """One row per cell of ``intervals`` (the grid folder ``out_dir``'s interval table); see the module doc.
+
+    Raises ``ValueError`` naming the run when a run's ``run.json`` is missing or lacks its timing.
+    """
+    runs_dir = Path(out_dir) / "runs"
+    columns = list(intervals.columns)
+    axes = columns[columns.index("run_id") + 1 : columns.index("seed")]
+    last = intervals.groupby("run_id", sort=False).tail(1)
+    rows = []
+    for key, frame in last.groupby(axes, sort=False, dropna=False):
+        values = key if isinstance(key, tuple) else (key,)
+        cell = {axis: value.item() if isinstance(value, np.generic) else value for axis, value in zip(axes, values)}
+        success = frame["success"].to_numpy(dtype=float)
+        timing = np.array([_timing(runs_dir / run_id) for run_id in frame["run_id"]])  # (seeds, 3)
+        wall, agent_steps = timing[:, 0], timing[:, 1] / timing[:, 0]
+        slots = timing[:, 2]
+        mean_rate = float(agent_steps.mean())
+        rows.append({
+            **cell,
+            "seeds": len(frame),
+            "final_success": float(success.mean()),
+            "final_success_ci": _t_half_width(success),
+            "wall_time_s": float(wall.mean()),
+            "agent_steps_per_s": mean_rate,
+            "steps_per_s": float((agent_steps / slots).mean()),
+            "us_per_agent_step": 1e6 / mean_rate,
+        })
+    return pd.DataFrame(rows, columns=[*axes, *SCALING_COLUMNS])
+
+
+def _timing(run_dir: Path) -> tuple[float, float, float]:
+    """(wall_time_s, timesteps, slots = n_worlds * n_agents) of a finished run."""
+    try:
+        info = json.loads((run_dir / "run.json").read_text())
+        config = yaml.safe_load((run_dir / "config.yaml").read_text())
+        wall, timesteps = float(info["wall_time_s"]), float(info["timesteps"])
+        slots = float(config["train"]["n_worlds"]) * float(config["env"]["n_agents"])
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"{run_dir}: run.json/config.yaml lacks the timing of the run ({error})") from None
+    if not (wall > 0 and timesteps > 0 and slots > 0):
+        raise ValueError(f"{run_dir}: run.json has wall_time_s {wall} and timesteps {timesteps}; both must be > 0")
+    return wall, timesteps, slots
+
+
+def _t_half_width(values: np.ndarray) -> float:
+    n = len(values)
+    if n < 2:
+        return 0.0
+    return float(stats.t.ppf(0.975, n - 1) * values.std(ddof=1) / math.sqrt(n))
+
+
+def plot_scaling(table: pd.DataFrame, path: str | Path) -> Path:
+    """Two panels against the number of agents (log2 x axis): final success with its 95% CI, and
+    training throughput in agent-steps/s (log y axis); a line per combination of the other axes."""
+    from sb3_pcdqn.experiments.report import _figure, _save, _style_axes
+
+    others = [c for c in table.columns[: list(table.columns).index("seeds")] if c != AXIS]
+    varying = [a for a in others if table[a].nunique(dropna=False) > 1] or others
+    fig = _figure(figsize=(8.4, 3.6))
+    left, right = fig.subplots(1, 2)
+    groups: Sequence[tuple[Any, pd.DataFrame]] = list(table.groupby(others, sort=False, dropna=False)) if others \
+        else [((), table)]
+    styles = ["-", "--", "-.", ":"]
+    for i, (key, frame) in enumerate(groups):
+        values = key if isinstance(key, tuple) else (key,)
+        cell = dict(zip(others, values))
+        label = ", ".join(f"{a}={cell[a]}" for a in varying) or "all runs"
+        frame = frame.sort_values(AXIS)
+        x = frame[AXIS].to_numpy(dtype=float)
+        colour, style = f"C{i % 10}", styles[(i // 10) % len(styles)]
+        if "env.pheromone" in cell and len(groups) > 1:
+            style = "-" if cell["env.pheromone"] else "--"
+        left.errorbar(x, frame["final_success"], yerr=frame["final_success_ci"], color=colour, linestyle=style,
+                      marker="o", markersize=3, linewidth=1.2, capsize=2, label=label)
+        right.plot(x, frame["agent_steps_per_s"], color=colour, linestyle=style, marker="o", markersize=3,
+                   linewidth=1.2, label=label)
+    for ax in (left, right):
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(sorted(table[AXIS].unique()), [str(v) for v in sorted(table[AXIS].unique())])
+        ax.set_xlabel("agents", fontsize=9)
+        _style_axes(ax)
+    left.set_ylim(-0.02, 1.02)
+    left.set_ylabel("final success (mean, 95% CI)", fontsize=9)
+    right.set_yscale("log")
+    right.set_ylabel("training agent-steps / s", fontsize=9)
+    handles, labels = left.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside right center", fontsize=7, frameon=False)
+    return _save(fig, path)
