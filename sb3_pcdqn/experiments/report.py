@@ -9,6 +9,7 @@ read. :func:`write_report` writes, each file atomically:
 ``summary.csv``                   :func:`summary_table`: one row per cell, statistics over seeds
 ``fig8_outcomes.png``             :func:`plot_outcomes`: outcome rates vs trials, a panel per cell
 ``fig9_accumulated_reward.png``   :func:`plot_accumulated_reward`: accumulated return, cells overlaid
+``summary.md``                    :func:`summary_markdown`: the summary as a Markdown table
 ``scaling.csv``, ``scaling.png``  only with an ``env.n_agents`` axis: success and throughput vs agents
                                   (:mod:`.scaling`)
 ================================  ============================================================
@@ -57,6 +58,7 @@ __all__ = [
     "load_runs",
     "interval_table",
     "summary_table",
+    "summary_markdown",
     "plot_outcomes",
     "plot_accumulated_reward",
     "write_report",
@@ -322,6 +324,35 @@ def _bootstrap_ci(values: np.ndarray) -> tuple[float, float]:
     return float(low), float(high)
 
 
+def summary_markdown(summary: pd.DataFrame) -> str:
+    """The summary table (:func:`summary_table`) as a Markdown table, for a README or a paper's notes.
+
+    One row per cell, the cell axes that differ between cells first (all of them for one cell), then
+    seeds, trials to 90% (median over seeds; "not reached" when that median is empty), the IQM of
+    the final success with its 95% bootstrap CI, and the mean final hit-mine, collision and timeout
+    rates, as percentages with one decimal.
+    """
+    axes = list(summary.columns[: list(summary.columns).index("seeds")])
+    varying = [a for a in axes if summary[a].nunique(dropna=False) > 1] or axes
+    header = [*varying, "seeds", "trials to 90%", "final success [95% CI]", "hit mine", "collision", "timeout"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+
+    def pct(value: float) -> str:
+        return f"{100 * value:.1f}%"
+
+    for row in summary.to_dict("records"):
+        reach = row["trials_to_90"]
+        cells = [str(_plain(row[a])) for a in varying] + [
+            str(int(row["seeds"])),
+            "not reached" if reach is None or math.isnan(reach) else f"{reach:g}",
+            f"{pct(row['final_success'])} [{100 * row['final_success_ci_low']:.1f}, "
+            f"{100 * row['final_success_ci_high']:.1f}]",
+            pct(row["final_hit_mine"]), pct(row["final_collision"]), pct(row["final_timeout"]),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 # --- 4. Plots --------------------------------------------------------------------------------------------
 
 _OUTCOME_STYLE = (  # (rate column, legend label, colour, line style): styles tell the lines apart in grey too
@@ -444,9 +475,10 @@ def _save(fig: Figure, path: str | Path) -> Path:
 def write_report(out_dir: str | Path, dest: str | Path | None = None) -> dict[str, Path]:
     """Write the report of the grid folder ``out_dir`` into ``dest`` (default ``out_dir``); returns the paths.
 
-    Keys: ``intervals`` (intervals.csv), ``summary`` (summary.csv), ``fig8`` (fig8_outcomes.png),
-    ``fig9`` (fig9_accumulated_reward.png), and for a grid with an ``env.n_agents`` axis ``scaling``
-    (scaling.csv) and ``scaling_plot`` (scaling.png), see :mod:`.scaling`. Each file is written to
+    Keys: ``intervals`` (intervals.csv), ``summary`` (summary.csv), ``summary_md`` (summary.md),
+    ``fig8`` (fig8_outcomes.png), ``fig9`` (fig9_accumulated_reward.png), and for a grid with an
+    ``env.n_agents`` axis ``scaling`` (scaling.csv) and ``scaling_plot`` (scaling.png), see
+    :mod:`.scaling`. Each file is written to
     a temporary file in its folder and moved into place, so a reader never sees half a file. CSV
     floats use :data:`FLOAT_FORMAT` and empty fields for NaN; two reports of the same runs give the same bytes.
 
@@ -466,11 +498,13 @@ def write_report(out_dir: str | Path, dest: str | Path | None = None) -> dict[st
     paths = {
         "intervals": folder / "intervals.csv",
         "summary": folder / "summary.csv",
+        "summary_md": folder / "summary.md",
         "fig8": folder / "fig8_outcomes.png",
         "fig9": folder / "fig9_accumulated_reward.png",
     }
     _write_atomic(paths["intervals"], lambda tmp: _write_csv(intervals, tmp))
     _write_atomic(paths["summary"], lambda tmp: _write_csv(summary, tmp))
+    _write_atomic(paths["summary_md"], lambda tmp: tmp.write_text(summary_markdown(summary)))
     _write_atomic(paths["fig8"], lambda tmp: plot_outcomes(intervals, tmp))
     _write_atomic(paths["fig9"], lambda tmp: plot_accumulated_reward(intervals, tmp))
     if scaling.has_scaling_axis(intervals):
