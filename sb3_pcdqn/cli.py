@@ -110,6 +110,11 @@ def build_parser() -> argparse.ArgumentParser:
     report = verbs.add_parser("report", help="intervals.csv, summary.csv and plots from a grid folder")
     report.add_argument("folder", help="a grid output folder")
 
+    compare = verbs.add_parser("compare", help="final success, its difference to a reference cell, stability")
+    compare.add_argument("cells", nargs="+", metavar="DIR[:VARIANT]",
+                         help="cells of grid report folders; the first is the reference")
+    compare.add_argument("--out", help="also write the table to this CSV file")
+
     evaluate = verbs.add_parser("evaluate", help="greedy trials of a saved model zip; prints the four rates")
     evaluate.add_argument("zip", help="a model.zip written by train or grid")
     evaluate.add_argument("--trials", type=_positive_int, default=100, help="trials to run (default 100)")
@@ -214,6 +219,19 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sb3_pcdqn.experiments.compare import compare, load_cell, markdown
+    from sb3_pcdqn.experiments.runner import write_atomic
+
+    table = compare([(name, load_cell(name)) for name in args.cells])
+    if args.out:
+        write_atomic(Path(args.out), table.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
+    print(markdown(table), end="")
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -252,6 +270,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _report(args)
         if args.verb == "tune":
             return _tune(args)
+        if args.verb == "compare":
+            return _compare(args)
         return _evaluate(args)
     except (ConfigError, GridBusyError, ValueError, FileNotFoundError) as err:
         return _fail(args.verb, err)

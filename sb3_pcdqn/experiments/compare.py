@@ -1,0 +1,152 @@
+"""Compare cells of one or several grid reports against a reference cell: ``sb3-pcdqn compare``.
+
+A cell is named ``DIR:VARIANT``: the grid output folder ``DIR`` (its ``intervals.csv``, written by
+``grid`` or ``report``) and a value of its ``variant`` axis; ``DIR`` alone names a folder's only
+cell. The first cell named is the reference. Per cell, over its seeds:
+
+=======================  ============================================================================
+``seeds``                runs of the cell
+``final_success``        mean of the seeds' last-interval success
+``final_ci_low/high``    its t-based 95% CI, ``mean +- t(0.975, n-1) * sd / sqrt(n)``
+``diff``                 ``final_success`` minus the reference's (0 for the reference)
+``diff_ci_low/high``     95% percentile-bootstrap CI of that difference: 10,000 resamples of each
+                         cell's seeds with replacement, a fixed seed (:data:`BOOTSTRAP_SEED`)
+``p_value``              two-sided Mann-Whitney U test of the two cells' final successes (empty for
+                         the reference)
+``late_success``         mean over seeds of the mean success over the last half of the intervals
+``late_std``             mean over seeds of the standard deviation (ddof 1) of the success over the
+                         last half of the intervals: how much a seed still swings once trained
+``peak_success``         the highest point of the mean-over-seeds success curve ...
+``peak_trial``           ... and the trials done at it (the first, on a tie)
+``final_return``         mean over seeds of the accumulated team return at the last interval
+=======================  ============================================================================
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+COMPARE_COLUMNS = ("cell", "seeds", "final_success", "final_ci_low", "final_ci_high", "diff", "diff_ci_low",
+                   "diff_ci_high", "p_value", "late_success", "late_std", "peak_success", "peak_trial",
+                   "final_return")
+BOOTSTRAP_SEED = 20_240_618
+BOOTSTRAP_RESAMPLES = 10_000
+
+
+def load_cell(name: str) -> pd.DataFrame:
+    """The interval rows of the cell ``DIR[:VARIANT]``; ``ValueError`` naming what is missing."""
+    folder, sep, variant = name.rpartition(":") if ":" in name else (name, "", "")
+    path = Path(folder) / "intervals.csv"
+    if not path.is_file():
+        raise ValueError(f"{name}: no {path} (run `sb3-pcdqn report {folder}` first)")
+    frame = pd.read_csv(path)
+    if sep:
+        if "variant" not in frame.columns:
+            raise ValueError(f"{name}: {path} has no variant axis; name the folder alone")
+        frame = frame[frame["variant"].astype(str) == variant]
+        if frame.empty:
+            raise ValueError(f"{name}: no variant {variant!r} in {path}")
+    columns = list(frame.columns)
+    axes = [a for a in columns[columns.index("run_id") + 1 : columns.index("seed")] if a != "variant" or not sep]
+    cells = frame.groupby(axes, dropna=False).ngroups if axes else 1
+    if cells != 1:
+        raise ValueError(f"{name}: names {cells} cells of {path} (axes {', '.join(axes)}); name one variant")
+    return frame
+
+
+def compare(cells: Sequence[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
+    """The comparison table (module doc) of ``(name, interval rows)`` pairs; the first is the reference."""
+    if not cells:
+        raise ValueError("name at least one cell")
+    finals = [_finals(frame) for _, frame in cells]
+    rows = []
+    for (name, frame), final in zip(cells, finals):
+        reference = finals[0]
+        low, high = _t_interval(final)
+        diff_low, diff_high = _bootstrap_diff(final, reference)
+        late = _late(frame)
+        curve = frame.groupby("trial_end")["success"].mean().sort_index()
+        peak = int(np.argmax(curve.to_numpy()))
+        rows.append({
+            "cell": name,
+            "seeds": len(final),
+            "final_success": float(final.mean()),
+            "final_ci_low": low,
+            "final_ci_high": high,
+            "diff": float(final.mean() - reference.mean()),
+            "diff_ci_low": diff_low,
+            "diff_ci_high": diff_high,
+            "p_value": math.nan if final is reference else _mann_whitney(final, reference),
+            "late_success": float(late["mean"].mean()),
+            "late_std": float(late["std"].mean()),
+            "peak_success": float(curve.iloc[peak]),
+            "peak_trial": int(curve.index[peak]),
+            "final_return": float(frame.sort_values("interval").groupby("run_id")["accumulated_return"].last().mean()),
+        })
+    return pd.DataFrame(rows, columns=COMPARE_COLUMNS)
+
+
+def _finals(frame: pd.DataFrame) -> np.ndarray:
+    return frame.sort_values("interval").groupby("run_id")["success"].last().to_numpy(dtype=float)
+
+
+def _late(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per run: mean and std (ddof 1) of the success over the last half of its intervals."""
+    def one(run: pd.DataFrame) -> pd.Series:
+        success = run.sort_values("interval")["success"].to_numpy(dtype=float)
+        half = success[len(success) // 2 :]
+        return pd.Series({"mean": half.mean(), "std": half.std(ddof=1) if len(half) > 1 else 0.0})
+
+    return pd.DataFrame([one(run) for _, run in frame.groupby("run_id")])
+
+
+def _t_interval(values: np.ndarray) -> tuple[float, float]:
+    mean = float(values.mean())
+    if len(values) < 2:
+        return mean, mean
+    half = float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values)))
+    return mean - half, mean + half
+
+
+def _bootstrap_diff(values: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    a = values[rng.integers(0, len(values), size=(BOOTSTRAP_RESAMPLES, len(values)))].mean(axis=1)
+    b = reference[rng.integers(0, len(reference), size=(BOOTSTRAP_RESAMPLES, len(reference)))].mean(axis=1)
+    low, high = np.percentile(a - b, [2.5, 97.5])
+    return float(low), float(high)
+
+
+def _mann_whitney(values: np.ndarray, reference: np.ndarray) -> float:
+    if np.ptp(np.concatenate([values, reference])) == 0:
+        return 1.0  # every value equal: no evidence of a difference
+    return float(stats.mannwhitneyu(values, reference, alternative="two-sided").pvalue)
+
+
+def markdown(table: pd.DataFrame) -> str:
+    """The comparison as a Markdown table (rates in percent, one decimal)."""
+    header = ["cell", "seeds", "final success [95% CI]", "diff vs first [95% CI]", "p (MWU)", "late success",
+              "late std", "peak (trials)", "final return"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+
+    def pct(value: float) -> str:
+        return f"{100 * value:.1f}"
+
+    for row in table.to_dict("records"):
+        p: Any = row["p_value"]
+        cells = [
+            str(row["cell"]), str(row["seeds"]),
+            f"{pct(row['final_success'])} [{pct(row['final_ci_low'])}, {pct(row['final_ci_high'])}]",
+            f"{100 * row['diff']:+.1f} [{100 * row['diff_ci_low']:+.1f}, {100 * row['diff_ci_high']:+.1f}]",
+            "" if math.isnan(p) else f"{p:.3g}",
+            pct(row["late_success"]), pct(row["late_std"]),
+            f"{pct(row['peak_success'])} ({row['peak_trial']})", f"{row['final_return']:.1f}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,98 @@
+"""``sb3-pcdqn compare``: cells of grid reports against a reference, checked against hand computation."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from sb3_pcdqn.experiments.compare import compare, load_cell
+
+_EXE = shutil.which("sb3-pcdqn")
+CLI = [_EXE] if _EXE else [sys.executable, "-m", "sb3_pcdqn.cli"]
+T_975_1 = 12.706204736174707  # scipy.stats.t.ppf(0.975, 1)
+SD_PAIR = 0.1 * math.sqrt(2)  # sample sd (ddof 1) of two values 0.2 apart
+
+# variant -> run -> (success per interval of 100 trials, accumulated return at the end)
+CURVES = {
+    "ref": {"r0": ([0.0, 0.5, 0.8, 1.0], 10.0), "r1": ([0.2, 0.4, 0.6, 0.8], 20.0)},
+    "x": {"x0": ([0.5, 1.0, 0.9, 0.9], 4.0), "x1": ([0.5, 1.0, 0.5, 0.7], 6.0)},
+}
+
+
+def _write_intervals(folder: Path, curves: dict, with_variant: bool = True) -> Path:
+    rows = []
+    for variant, runs in curves.items():
+        for seed, (run_id, (success, final_return)) in enumerate(runs.items()):
+            for i, value in enumerate(success):
+                row = {"run_id": run_id, **({"variant": variant} if with_variant else {}), "seed": seed,
+                       "interval": i, "trial_start": 100 * i, "trial_end": 100 * (i + 1), "success": value,
+                       "hit_mine": 1 - value, "timeout": 0.0, "collision": 0.0, "mean_team_return": 0.0,
+                       "accumulated_return": final_return * (i + 1) / len(success)}
+                rows.append(row)
+    folder.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows).to_csv(folder / "intervals.csv", index=False)
+    return folder
+
+
+def test_compare_matches_hand_computation(tmp_path: Path) -> None:
+    folder = _write_intervals(tmp_path / "g", CURVES)
+    table = compare([(f"{folder}:ref", load_cell(f"{folder}:ref")), (f"{folder}:x", load_cell(f"{folder}:x"))])
+    ref, x = table.to_dict("records")
+    assert ref["seeds"] == 2 and x["seeds"] == 2
+    # finals: ref [1.0, 0.8], x [0.9, 0.7]
+    assert ref["final_success"] == pytest.approx(0.9)
+    half = T_975_1 * SD_PAIR / math.sqrt(2)
+    assert (ref["final_ci_low"], ref["final_ci_high"]) == pytest.approx((0.9 - half, 0.9 + half))
+    assert x["final_success"] == pytest.approx(0.8)
+    assert ref["diff"] == 0 and math.isnan(ref["p_value"])
+    assert x["diff"] == pytest.approx(-0.1)
+    # resampled means: each cell's takes 3 values with mass 1/4, 1/2, 1/4, so the difference is -0.3 or
+    # +0.1 with mass 1/16 each (> 2.5%): the percentile interval is exactly [-0.3, +0.1]
+    assert (x["diff_ci_low"], x["diff_ci_high"]) == pytest.approx((-0.3, 0.1))
+    # Mann-Whitney, 2 vs 2: U = 1 (0.9 > 0.8 only); exact P(U <= 1) = 2/6, two-sided 2/3
+    assert x["p_value"] == pytest.approx(2 / 3)
+    # the last half of the intervals (2 and 3): ref means 0.9 and 0.7, sds 0.1414 and 0.1414
+    assert ref["late_success"] == pytest.approx(0.8)
+    assert ref["late_std"] == pytest.approx(SD_PAIR)
+    # x: means 0.9 and 0.6, sds 0 and 0.1414
+    assert x["late_success"] == pytest.approx(0.75)
+    assert x["late_std"] == pytest.approx(SD_PAIR / 2)
+    # mean curves: ref 0.1, 0.45, 0.7, 0.9 -> peak at 400; x 0.5, 1.0, 0.7, 0.8 -> peak at 200
+    assert (ref["peak_success"], ref["peak_trial"]) == (pytest.approx(0.9), 400)
+    assert (x["peak_success"], x["peak_trial"]) == (pytest.approx(1.0), 200)
+    assert ref["final_return"] == pytest.approx(15.0)
+    assert x["final_return"] == pytest.approx(5.0)
+
+
+def test_a_folder_alone_names_its_only_cell(tmp_path: Path) -> None:
+    solo = _write_intervals(tmp_path / "solo", {"ref": CURVES["ref"]}, with_variant=False)
+    assert len(load_cell(str(solo))) == 8
+    both = _write_intervals(tmp_path / "both", CURVES)
+    with pytest.raises(ValueError, match="names 2 cells"):
+        load_cell(str(both))
+    with pytest.raises(ValueError, match="no variant 'nope'"):
+        load_cell(f"{both}:nope")
+    with pytest.raises(ValueError, match="no .*intervals.csv"):
+        load_cell(str(tmp_path / "missing"))
+
+
+def test_cli_prints_the_table_and_writes_the_csv(tmp_path: Path) -> None:
+    folder = _write_intervals(tmp_path / "g", CURVES)
+    out = tmp_path / "compare.csv"
+    done = subprocess.run(CLI + ["compare", f"{folder}:ref", f"{folder}:x", "--out", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[0].startswith("| cell | seeds | final success [95% CI] | diff vs first")
+    assert lines[3].startswith(f"| {folder}:x | 2 | 80.0 [") and "| -10.0 [-30.0, +10.0] | 0.667 |" in lines[3]
+    assert list(pd.read_csv(out)["cell"]) == [f"{folder}:ref", f"{folder}:x"]
+    bad = subprocess.run(CLI + ["compare", f"{folder}:nope"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().splitlines() == [f"sb3-pcdqn compare: error: {folder}:nope: no variant 'nope' in "
+                                               f"{folder / 'intervals.csv'}"]
