@@ -48,7 +48,8 @@ def test_compare_matches_hand_computation(tmp_path: Path) -> None:
     # finals: ref [1.0, 0.8], x [0.9, 0.7]
     assert ref["final_success"] == pytest.approx(0.9)
     half = T_975_1 * SD_PAIR / math.sqrt(2)
-    assert (ref["final_ci_low"], ref["final_ci_high"]) == pytest.approx((0.9 - half, 0.9 + half))
+    assert (ref["final_ci_low"], ref["final_ci_high"]) == pytest.approx((0.0, 1.0))  # 0.9 -+ 1.27, clipped
+    assert half == pytest.approx(1.27062, abs=1e-5)
     assert x["final_success"] == pytest.approx(0.8)
     assert ref["diff"] == 0 and math.isnan(ref["p_value"])
     assert x["diff"] == pytest.approx(-0.1)

@@ -7,7 +7,7 @@ cell. The first cell named is the reference. Per cell, over its seeds:
 =======================  ============================================================================
 ``seeds``                runs of the cell
 ``final_success``        mean of the seeds' last-interval success
-``final_ci_low/high``    its t-based 95% CI, ``mean +- t(0.975, n-1) * sd / sqrt(n)``
+``final_ci_low/high``    its t-based 95% CI, ``mean +- t(0.975, n-1) * sd / sqrt(n)``, clipped to [0, 1]
 ``diff``                 ``final_success`` minus the reference's (0 for the reference)
 ``diff_ci_low/high``     95% percentile-bootstrap CI of that difference: 10,000 resamples of each
                          cell's seeds with replacement, a fixed seed (:data:`BOOTSTRAP_SEED`)
@@ -112,7 +112,7 @@ def _t_interval(values: np.ndarray) -> tuple[float, float]:
     if len(values) < 2:
         return mean, mean
     half = float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values)))
-    return mean - half, mean + half
+    return max(0.0, mean - half), min(1.0, mean + half)
 
 
 def _bootstrap_diff(values: np.ndarray, reference: np.ndarray) -> tuple[float, float]:

@@ -406,7 +406,7 @@ def plot_accumulated_reward(intervals: pd.DataFrame, path: str | Path) -> Path:
     its t-based 95% CI band (module rules).
     """
     cells, shown = _cells_to_plot(intervals)
-    fig = _figure(figsize=(5.0, 3.4))
+    fig = _figure(figsize=(5.0 + (2.2 if len(cells) > 3 else 0.0), 3.4))
     ax = fig.subplots()
     colours = [f"C{i % 10}" for i in range(len(cells))]
     for colour, (cell, frame) in zip(colours, cells):
@@ -419,7 +419,10 @@ def plot_accumulated_reward(intervals: pd.DataFrame, path: str | Path) -> Path:
     ax.set_ylabel("accumulated team return", fontsize=_FONT + 1)
     ax.set_title("accumulated reward (mean over seeds, 95% CI)", fontsize=_FONT + 1)
     _style_axes(ax)
-    ax.legend(fontsize=_FONT, frameon=False)
+    if len(cells) > 3:  # beside the axes: many lines would hide behind a legend inside them
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside right center", fontsize=_FONT, frameon=False)
+    else:
+        ax.legend(fontsize=_FONT, frameon=False)
     return _save(fig, path)
 
 
