@@ -321,6 +321,63 @@ def test_no_attractor_reward_with_pheromone_off_even_with_beta() -> None:
         assert reward[0, 0] == pytest.approx(0.0)
 
 
+def _attractor_sim(**knobs) -> MinefieldSim:
+    """One agent at (1,4), target (5,4), no mines, pheromone 2.0 on node (4,4) only; it halves each step
+    (rho 0.5, no diffusion), so (4,4) is the only candidate and always the attractor within 3 cells."""
+    sim = make_sim(pheromone=True, beta=0.5, evaporation=0.5, diffusion=0.0, **knobs)
+    sim.core.set_layout(0, mines=[], starts=[(1, 4)], targets=[(5, 4)])
+    assert sim.field is not None
+    sim.field.set_levels(np.s_[0, 4, 4], 2.0)  # eps[world, y, x]
+    return sim
+
+
+def test_r_attractor_eq14_paid_every_step_near_the_attractor() -> None:
+    sim = _attractor_sim()
+    _, reward, _ = step(sim, E)  # (2,4); no attractor was held when it moved
+    assert reward[0, 0] == 0.0
+    assert (sim.att_x[0, 0], sim.att_y[0, 0], bool(sim.att_has[0, 0])) == (4, 4, True)
+    expected = [(E, (3, 4), 0.5 / 1),  # d = 1
+                (E, (4, 4), 0.5 / 1),  # d = 0 -> beta / max(1, 0)
+                (N_, (4, 5), 0.5 / 1),  # d = 1
+                (N_, (4, 6), 0.5 / 2)]  # d = 2
+    for action, cell, r in expected:
+        _, reward, _ = step(sim, action)
+        assert cells(sim) == [cell]
+        assert reward[0, 0] == pytest.approx(r)
+
+
+def test_r_attractor_potential_form_pays_for_getting_closer_only() -> None:
+    sim = _attractor_sim(attractor_reward="potential", potential_gamma=0.9)
+    # Phi = 0.5 / max(1, d); F = 0.9 * Phi(new cell, new attractor) - Phi(old cell, held attractor)
+    expected = [(E, (2, 4), 0.9 * 0.25 - 0.0),  # nothing held before; then (4,4) at d = 2
+                (E, (3, 4), 0.9 * 0.5 - 0.25),  # d 2 -> 1
+                (E, (4, 4), 0.9 * 0.5 - 0.5),  # d 1 -> 0: staying near the medium costs (gamma - 1) Phi
+                (N_, (4, 5), 0.9 * 0.5 - 0.5),  # d 0 -> 1
+                (S, (4, 4), 0.9 * 0.5 - 0.5)]  # d 1 -> 0
+    for action, cell, r in expected:
+        _, reward, _ = step(sim, action)
+        assert cells(sim) == [cell]
+        assert reward[0, 0] == pytest.approx(r)
+    # arriving: +1 of eq. 11 plus F = 0 - Phi(s), Phi of the terminal state being 0
+    _, reward, res = step(sim, E)
+    assert res.outcome.tolist() == [[1]]
+    assert reward[0, 0] == pytest.approx(1.0 - 0.5)
+
+
+def test_r_attractor_potential_form_adds_to_the_other_terms() -> None:
+    sim = _attractor_sim(attractor_reward="potential", potential_gamma=0.9, stop_penalty=0.3)
+    step(sim, E)  # (2,4), attractor (4,4) held
+    _, reward, _ = step(sim, S)  # (2,3): d from (2,4) = 2, from (2,3) = sqrt(5)
+    assert reward[0, 0] == pytest.approx(0.9 * 0.5 / math.sqrt(5) - 0.25)
+    _, reward, _ = step(sim, S)  # (2,2): d = sqrt(8)
+    assert reward[0, 0] == pytest.approx(0.9 * 0.5 / math.sqrt(8) - 0.5 / math.sqrt(5))
+    sim.core.set_layout(0, mines=[], starts=[(0, 4)], targets=[(5, 4)])
+    sim.field.set_levels(np.s_[0, 4, 2], 1.0)  # a fresh layout: nothing is held until the next selection
+    sim.att_has[:] = False
+    _, reward, _ = step(sim, W)  # off the field: not made, r_stop; then (2,4) at d = 2 is the attractor
+    assert reward[0, 0] == pytest.approx(-0.3 + 0.9 * 0.5 / 2)
+
+
 # ============================================================================ observation layout
 def test_observation_layout_onehot() -> None:
     sim = make_sim(n_agents=3, n_mines=2)

@@ -21,6 +21,7 @@ ACTION_SETS = ("compass8", "turn5")
 ID_ENCODINGS = ("onehot", "scalar")
 DEPOSIT_MODES = ("arrival", "trail")
 ATTRACTOR_RULES = ("argmax", "proportional")
+ATTRACTOR_REWARDS = ("paper", "potential")
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,11 @@ class MinefieldConfig:
     :param gauss_b: mean of the Gaussian D, on distance / sense_range.
     :param c: standard deviation of the Gaussian D, on distance / sense_range.
     :param attractor_rule: ``"argmax"`` (eq. 7) or ``"proportional"`` (sampling by eq. 6).
+    :param attractor_reward: ``"paper"``: r_attractor of eq. 14, beta / max(1, d), paid every step
+        an agent holds an attractor; ``"potential"``: the potential-based form
+        ``potential_gamma * Phi(s') - Phi(s)`` with Phi = beta / max(1, d) (0 without an attractor or
+        off the field), which cannot change which policy is optimal (see :mod:`.sim`).
+    :param potential_gamma: the discount of the potential-based form; set it to the learner's gamma.
     """
 
     size: int = 16
@@ -82,6 +88,8 @@ class MinefieldConfig:
     gauss_b: float = 0.0
     c: float = 0.232  # tuned (see turn_penalty)
     attractor_rule: str = "argmax"
+    attractor_reward: str = "paper"
+    potential_gamma: float = 0.99
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> MinefieldConfig:
@@ -152,6 +160,8 @@ class MinefieldConfig:
         _real_in("gauss_b", self.gauss_b, -math.inf, math.inf, "a finite number")
         _real_in("c", self.c, 0.0, math.inf, "(0, inf)", open_low=True)
         _choice("attractor_rule", self.attractor_rule, ATTRACTOR_RULES)
+        _choice("attractor_reward", self.attractor_reward, ATTRACTOR_REWARDS)
+        _real_in("potential_gamma", self.potential_gamma, 0.0, 1.0, "[0, 1]")
 
 
 def _int_at_least(name: str, value: Any, low: int) -> None:

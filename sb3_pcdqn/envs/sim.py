@@ -21,6 +21,16 @@ r_attractor = beta / max(1, distance from the new cell to the attractor the agen
 moved) is added for agents in the shaped branch of eq. 11; the step's deposits are made (``arrival``:
 the target nodes of agents that arrived; ``trail``: the cells of agents still on the field); the field
 evaporates and diffuses; attractors for the next observation are selected.
+
+With ``attractor_reward="potential"`` the attractor term is instead the potential-based shaping
+F = potential_gamma * Phi(s') - Phi(s) (Ng, Harada and Russell, 1999), Phi = beta / max(1, distance
+from the agent's cell to the attractor it holds), 0 without one. Phi(s) uses the cell before the move
+and the attractor held then; Phi(s') the new cell and the attractor selected after the step, 0 for an
+agent that left the field (arrived, hit a mine, collided). F is added for every agent that was on the
+field, in either branch of eq. 11, since shaping leaves the optimal policy unchanged only when it
+is paid on every transition. Eq. 14 as written pays beta / max(1, d) on every step near an
+attractor, which can make staying near the medium worth more than arriving (see
+``reports/paper/FINDINGS.md``); the potential form pays only for getting closer.
 """
 
 from __future__ import annotations
@@ -105,10 +115,13 @@ class MinefieldSim:
         """
         c, core = self.config, self.core
         held_x, held_y, held_has = self.att_x, self.att_y, self.att_has
+        potential = self.field is not None and c.beta > 0.0 and c.attractor_reward == "potential"
+        if potential:
+            before = np.where(held_has, c.beta / np.maximum(1.0, np.hypot(core.x - held_x, core.y - held_y)), 0.0)
         res = core.step(actions)
         reward = res.reward
         if self.field is not None:
-            if c.beta > 0.0:
+            if c.beta > 0.0 and not potential:
                 gets = res.otherwise & held_has
                 if gets.any():
                     d = np.hypot(core.x - held_x, core.y - held_y)
@@ -121,6 +134,12 @@ class MinefieldSim:
                 self.field.deposit(w, core.x[w, k], core.y[w, k])
             self.field.step()
             self._select(res.otherwise)
+            if potential:
+                has = self.att_has & res.otherwise
+                d = np.hypot(core.x - self.att_x, core.y - self.att_y)
+                after = np.where(has, c.beta / np.maximum(1.0, d), 0.0)
+                shaping = np.where(res.was_active, c.potential_gamma * after - before, 0.0)
+                reward = (reward + shaping).astype(np.float32)
         return self.observe(sonar=res.sonar), reward, res
 
     def _select(self, who: np.ndarray) -> None:
