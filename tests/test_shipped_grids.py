@@ -13,7 +13,7 @@ GRIDS = Path(__file__).resolve().parents[1] / "grids"
 
 
 @pytest.mark.parametrize(("name", "n_runs"), [("smoke", 4), ("paper", 80), ("tan2008", 6), ("scale", 54),
-                                            ("findings", 30)])
+                                            ("findings", 40)])
 def test_shipped_grid_expands(name: str, n_runs: int) -> None:
     runs = load_grid(GRIDS / f"{name}.yaml").runs()
     assert len(runs) == n_runs
