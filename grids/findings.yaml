@@ -3,7 +3,7 @@
 # with the medium, and two changes to the medium that the paper does not have. Five seeds each. The
 # reference cells are in the paper grid (grids/paper.yaml, ten seeds): pcdqn (arrival deposit, beta
 # 0.160, one shared target), d3qn_per (the same learner without the medium) and dqn (plain DQN
-# without the medium); seeds 0-4 of those are the same runs, bit for bit, as these cells would be.
+# without the medium); their seeds 0-4 are the runs these cells would repeat (same config, same seeds).
 name: findings
 env: {n_agents: 4, size: 16, n_mines: 15}
 train: {trials: 2000, interval: 100, n_worlds: 1}
