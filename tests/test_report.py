@@ -101,13 +101,14 @@ def test_summary_csv_matches_hand_computation(grid: Path) -> None:
     write_report(grid)
     summary = pd.read_csv(grid / "summary.csv")
     assert list(summary.columns) == [
-        "variant", "env.n_agents", "seeds", "trials_to_90", "final_success", "final_success_ci_low",
+        "variant", "env.n_agents", "seeds", "trials_to_90", "seeds_at_90", "final_success", "final_success_ci_low",
         "final_success_ci_high", "final_hit_mine", "final_collision", "final_timeout", "final_team_return",
     ]
     dqn, pcdqn = (summary[summary["variant"] == v].iloc[0] for v in ("dqn", "pcdqn"))
     assert dqn["seeds"] == 2 and pcdqn["seeds"] == 2
     # dqn: seeds reach 90% at trial_end 6 and 2 -> median 4
     assert dqn["trials_to_90"] == 4
+    assert dqn["seeds_at_90"] == 2 and pcdqn["seeds_at_90"] == 1
     # pcdqn: seed 0 at 4, seed 1 never -> the median (4 + inf) / 2 falls on a never -> empty
     assert math.isnan(pcdqn["trials_to_90"])
     # final success [1.0, 0.75]: trim_mean cuts floor(0.25 * 2) = 0 values, so the plain mean

@@ -72,8 +72,8 @@ RATES = {"success": "arrived", "hit_mine": "hit_mine", "timeout": "timeout", "co
 INTERVAL_COLUMNS = ("interval", "trial_start", "trial_end", *RATES, "mean_team_return", "accumulated_return")
 """Columns of the interval table after ``run_id``, the cell axes and ``seed``."""
 
-SUMMARY_COLUMNS = ("seeds", "trials_to_90", "final_success", "final_success_ci_low", "final_success_ci_high",
-                   "final_hit_mine", "final_collision", "final_timeout", "final_team_return")
+SUMMARY_COLUMNS = ("seeds", "trials_to_90", "seeds_at_90", "final_success", "final_success_ci_low",
+                   "final_success_ci_high", "final_hit_mine", "final_collision", "final_timeout", "final_team_return")
 """Columns of the summary table after the cell axes."""
 
 SUCCESS_TARGET = 0.9
@@ -253,6 +253,7 @@ def summary_table(intervals: pd.DataFrame) -> pd.DataFrame:
     =========================  ====================================================================
     ``seeds``                  number of runs of the cell
     ``trials_to_90``           median over seeds of the trials to reach 90% success (module rules)
+    ``seeds_at_90``            seeds that reached 90% success in some interval
     ``final_success``          IQM over seeds of the last interval's success
     ``final_success_ci_low``   95% percentile-bootstrap CI of that IQM, lower bound
     ``final_success_ci_high``  ... upper bound
@@ -277,6 +278,7 @@ def summary_table(intervals: pd.DataFrame) -> pd.DataFrame:
             **cell,
             "seeds": len(last),
             "trials_to_90": _median_trials(np.where(np.isnan(reach), np.inf, reach)),
+            "seeds_at_90": int(np.count_nonzero(~np.isnan(reach))),
             "final_success": float(stats.trim_mean(final_success, IQM_PROPORTION)),
             "final_success_ci_low": low,
             "final_success_ci_high": high,
@@ -328,13 +330,15 @@ def summary_markdown(summary: pd.DataFrame) -> str:
     """The summary table (:func:`summary_table`) as a Markdown table, for a README or a paper's notes.
 
     One row per cell, the cell axes that differ between cells first (all of them for one cell), then
-    seeds, trials to 90% (median over seeds; "not reached" when that median is empty), the IQM of
+    seeds, trials to 90% (median over seeds; "not reached" when that median is empty) with the number
+    of seeds that got there, the IQM of
     the final success with its 95% bootstrap CI, and the mean final hit-mine, collision and timeout
     rates, as percentages with one decimal.
     """
     axes = list(summary.columns[: list(summary.columns).index("seeds")])
     varying = [a for a in axes if summary[a].nunique(dropna=False) > 1] or axes
-    header = [*varying, "seeds", "trials to 90%", "final success [95% CI]", "hit mine", "collision", "timeout"]
+    header = [*varying, "seeds", "trials to 90% (seeds there)", "final success [95% CI]", "hit mine", "collision",
+              "timeout"]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
 
     def pct(value: float) -> str:
@@ -344,7 +348,7 @@ def summary_markdown(summary: pd.DataFrame) -> str:
         reach = row["trials_to_90"]
         cells = [str(_plain(row[a])) for a in varying] + [
             str(int(row["seeds"])),
-            "not reached" if reach is None or math.isnan(reach) else f"{reach:g}",
+            ("not reached" if reach is None or math.isnan(reach) else f"{reach:g}") + f" ({int(row['seeds_at_90'])})",
             f"{pct(row['final_success'])} [{100 * row['final_success_ci_low']:.1f}, "
             f"{100 * row['final_success_ci_high']:.1f}]",
             pct(row["final_hit_mine"]), pct(row["final_collision"]), pct(row["final_timeout"]),
