@@ -42,6 +42,16 @@ variants:
       dueling: false
       double_q: false
       prioritized: false
+  potential:
+    learner: pcdqn
+    env:
+      attractor_reward: potential
+    algo: {}
+  eps_min01:
+    learner: pcdqn
+    env:
+      eps_min: 0.01
+    algo: {}
 grid:
   variant:
   - trail
@@ -50,6 +60,8 @@ grid:
   - targets4
   - targets4_off
   - dqn_pheromone
+  - potential
+  - eps_min01
   seed:
   - 0
   - 1
