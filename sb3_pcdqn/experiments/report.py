@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import textwrap
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -385,7 +386,7 @@ def plot_outcomes(intervals: pd.DataFrame, path: str | Path) -> Path:
             x, mean, low, high = _seed_band(frame, rate)
             ax.plot(x, mean, color=colour, linestyle=style, linewidth=1.4, label=label)
             ax.fill_between(x, np.clip(low, 0, 1), np.clip(high, 0, 1), color=colour, alpha=0.2, linewidth=0)
-        ax.set_title(_cell_label(cell, frame, shown), fontsize=_FONT + 1)
+        ax.set_title(textwrap.fill(_cell_label(cell, frame, shown), 44), fontsize=_FONT + 1)  # 3 panels a row
         ax.set_ylim(-0.02, 1.02)
         ax.set_xlim(0, frame["trial_end"].max())
         _style_axes(ax)
