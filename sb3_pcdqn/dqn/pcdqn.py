@@ -36,7 +36,7 @@ from torch.nn import functional as F
 
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
-from sb3_pcdqn.dqn.trials import TrialBudgetMixin
+from sb3_pcdqn.dqn.trials import DivergenceError, TrialBudgetMixin
 
 
 class PCDQN(TrialBudgetMixin, DQN):
@@ -196,7 +196,7 @@ class PCDQN(TrialBudgetMixin, DQN):
             td_error = target - current
             loss = (data.weights * F.smooth_l1_loss(current, target, reduction="none")).mean()
             if not th.isfinite(loss):
-                raise ValueError(
+                raise DivergenceError(
                     f"non-finite loss ({loss.item()}) at gradient step {self._n_updates + len(losses) + 1} "
                     f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
                 )

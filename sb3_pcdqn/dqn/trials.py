@@ -25,6 +25,33 @@ _NO_LIMIT = sys.maxsize // 4
 SelfTrialBudget = TypeVar("SelfTrialBudget", bound="TrialBudgetMixin")
 
 
+class DivergenceError(ValueError):
+    """Training produced a non-finite loss or non-finite network parameters; the message names the step."""
+
+
+class DivergenceGuard(BaseCallback):
+    """Stops ``learn`` with :class:`DivergenceError` once the Q-network's parameters are not all finite.
+
+    For the learners that do not check their loss themselves (SB3's ``DQN``, sb3-contrib's
+    ``QRDQN``; PCDQN checks every loss). Looks every ``every`` calls, so the check costs little.
+    """
+
+    def __init__(self, every: int = 500) -> None:
+        super().__init__()
+        self.every = every
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            import torch as th
+
+            if not all(bool(th.isfinite(p).all()) for p in self.model.policy.parameters()):
+                raise DivergenceError(
+                    f"non-finite Q-network parameters by timestep {self.model.num_timesteps}: the Q-network "
+                    "diverged; lower the learning rate"
+                )
+        return True
+
+
 class TrialBudgetMixin:
     """Adds ``total_trials`` to an SB3 off-policy algorithm's ``learn`` (put it before the SB3 class)."""
 
