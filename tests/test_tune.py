@@ -471,3 +471,27 @@ def test_bad_tune_input_exits_2_with_one_line_and_writes_nothing(bad_tune_result
         assert text in errors[0], (text, errors[0])
     assert after == before  # nothing written: no out/, no study.db
     assert "out" not in after
+
+
+# ---------------------------------------------------------------------------- diverging trials
+def test_a_diverging_trial_is_failed_and_never_the_best(tmp_path: Path) -> None:
+    search = {"algo.learning_rate": {"choices": [1.0e30, 1.0e-3]}}
+    tune = _write_tune(tmp_path / "div.yaml", grid={"seed": [0]}, search=search,
+                       tune={"pruner": "none", "sampler": "random", "seed": 0})  # draws 1e-3, 1e30, 1e-3
+    proc = _run(["tune", tune.name, "--out", "out", "--trials", 2], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    _, rows = _read_trials(tmp_path / "out" / "trials.csv")
+    failed = [r for r in rows if r["state"] == "FAIL"]
+    complete = [r for r in rows if r["state"] == "COMPLETE"]
+    assert failed and all(float(r["params_algo.learning_rate"]) == 1.0e30 for r in failed), rows
+    assert len(complete) == 2 and all(float(r["params_algo.learning_rate"]) == 1.0e-3 for r in complete), rows
+    assert yaml.safe_load((tmp_path / "out" / "best.yaml").read_text()) == {"algo": {"learning_rate": 1.0e-3}}
+
+
+def test_a_study_whose_trials_all_diverge_stops_with_one_line(tmp_path: Path) -> None:
+    tune = _write_tune(tmp_path / "div.yaml", grid={"seed": [0]}, search={"algo.learning_rate": {"choices": [1.0e30]}},
+                       tune={"pruner": "none"})
+    proc = _run(["tune", tune.name, "--out", "out", "--trials", 1], tmp_path)
+    assert proc.returncode == 2
+    line = _one_error_line(proc)
+    assert "10 trials of the study diverged" in line and "non-finite loss" in line and "search" in line, line

@@ -28,7 +28,10 @@ numbered below it, and if the budget is already taken it ends as FAIL with user 
 ``RetryHeartbeatStaleTrialCallback`` (its name since Optuna 4.9, which deprecated
 ``RetryFailedTrialCallback``) queues it again, and the next worker to ask runs it. A trial's
 heartbeat beats every ``heartbeat_s`` seconds and goes stale after three missed beats.
-The pruner waits for the first half of the first seed's intervals before it prunes.
+The pruner waits for the first half of the first seed's intervals before it prunes. A trial whose
+training diverges (non-finite loss or network, :class:`~sb3_pcdqn.dqn.trials.DivergenceError`) ends
+FAIL with user attribute ``diverged`` (never a best value); once the study holds ``max(10, 2 x
+budget)`` such trials the worker stops with an error asking for a narrower search.
 
 Outputs in OUT: ``trials.csv`` (number, state, params, value, duration), ``best.yaml`` (the best
 trial's values as a fragment that ``grid`` and ``train`` take with ``--override`` or ``include:``),
@@ -49,6 +52,7 @@ import optuna
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_pcdqn.dqn.trials import DivergenceError, DivergenceGuard
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.experiments.config import (
     ALGO_SCHEMA,
@@ -75,6 +79,7 @@ DEFAULT_SEARCH: dict[str, dict[str, Any]] = {
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "none")
 TUNE_KEYS = ("sampler", "pruner", "seed", "objective_trials", "startup_trials", "heartbeat_s")
+MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget) diverged trials
 
 
 class SurplusTrial(Exception):
@@ -281,7 +286,12 @@ def _objective(tune: TuneConfig, budget: int) -> Any:
             env = make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=seed, **run.env)
             model = build_model(run, env)
             reporter = _IntervalReporter(trial, run.train.interval, run.env["n_agents"], i * n_intervals)
-            model.learn(total_trials=run.train.trials, callback=reporter)  # type: ignore[call-arg]
+            callbacks: list[BaseCallback] = [reporter] if run.learner == "pcdqn" else [reporter, DivergenceGuard()]
+            try:
+                model.learn(total_trials=run.train.trials, callback=callbacks)  # type: ignore[call-arg]
+            except DivergenceError as err:  # the trial ends FAIL (caught by the worker), never a best value
+                trial.set_user_attr("diverged", f"seed {seed}: {err}")
+                raise DivergenceError(f"trial {trial.number}, seed {seed}: {err}") from None
             if reporter.pruned:
                 raise optuna.TrialPruned(f"pruned at interval {len(reporter.arrived) // run.train.interval}")
             last = reporter.arrived[: run.train.trials][-tune.objective_trials:]
@@ -367,11 +377,15 @@ def worker(tune_path: str, storage: str, name: str, budget: int) -> int:
     objective = _objective(tune, budget)
     ran = 0
     while _count(study, optuna.trial.TrialState.COMPLETE) < budget:
-        study.optimize(objective, n_trials=1, catch=(SurplusTrial,), gc_after_trial=False)
+        study.optimize(objective, n_trials=1, catch=(SurplusTrial, DivergenceError), gc_after_trial=False)
         last = study.get_trials(deepcopy=False)[-1]
         if last.user_attrs.get("surplus"):
             break
         ran += 1
+        diverged = sum(1 for t in study.get_trials(deepcopy=False) if t.user_attrs.get("diverged"))
+        if diverged >= max(MAX_DIVERGED, 2 * budget):
+            raise ConfigError(f"{diverged} trials of the study diverged (the last: {last.user_attrs.get('diverged')}); "
+                              "narrow the search (e.g. algo.learning_rate)", key="search")
     return ran
 
 
@@ -391,6 +405,7 @@ def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, job
     if storage:
         storage_for(url)  # fail early on a bad URL, before anything is written
     out.mkdir(parents=True, exist_ok=True)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # errors are one line; "study created" is not news
     _study(tune, url, name)  # create the study once, before the workers race for it
     if jobs == 1:
         worker(str(tune_path), url, name, n_trials)
