@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 import math
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from cli_helpers import CLI
 
 from sb3_pcdqn.experiments.compare import compare, load_cell
 
-_EXE = shutil.which("sb3-pcdqn")
-CLI = [_EXE] if _EXE else [sys.executable, "-m", "sb3_pcdqn.cli"]
 T_975_1 = 12.706204736174707  # scipy.stats.t.ppf(0.975, 1)
 SD_PAIR = 0.1 * math.sqrt(2)  # sample sd (ddof 1) of two values 0.2 apart
 

@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch as th
+from cli_helpers import CLI
 
 from sb3_pcdqn.dqn.trials import DivergenceError, DivergenceGuard, TrialDQN
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 
-_EXE = shutil.which("sb3-pcdqn")
-CLI = [_EXE] if _EXE else [sys.executable, "-m", "sb3_pcdqn.cli"]
 SMOKE_YAML = Path(__file__).resolve().parents[1] / "grids" / "smoke.yaml"
 
 

@@ -15,21 +15,17 @@ import os
 import pathlib
 import pickle
 import re
-import shutil
 import signal
 import subprocess
-import sys
 import time
 import zipfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
+from cli_helpers import CLI, run_cases
 
-_EXE = shutil.which("sb3-pcdqn")
-CLI = [_EXE] if _EXE else [sys.executable, "-m", "sb3_pcdqn.cli"]
 SMOKE_YAML = Path(__file__).resolve().parents[1] / "grids" / "smoke.yaml"
 
 TRIALS_HEADER = "trial,world,steps,arrived,hit_mine,collision,timeout,team_return"
@@ -511,10 +507,7 @@ def _bad_input_run(case: str, root: Path) -> tuple[subprocess.CompletedProcess[s
 @pytest.fixture(scope="module")
 def bad_input_results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """Every bad-input case, run up to four at a time (each one is a fresh process: ~2 s of imports)."""
-    root = tmp_path_factory.mktemp("bad_input")
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        futures = {case: pool.submit(_bad_input_run, case, root) for case in BAD_INPUT}
-        return {case: future.result() for case, future in futures.items()}
+    return run_cases(BAD_INPUT, _bad_input_run, tmp_path_factory.mktemp("bad_input"))
 
 
 @pytest.mark.parametrize("case", list(BAD_INPUT))

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
-import sys
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -13,12 +11,11 @@ from pathlib import Path
 import optuna
 import pytest
 import sqlalchemy as sa
+from cli_helpers import CLI
 
 from sb3_pcdqn.experiments.runner import DONE
 
 ROOT = Path(__file__).resolve().parents[1]
-_EXE = shutil.which("sb3-pcdqn")
-CLI = [_EXE] if _EXE else [sys.executable, "-m", "sb3_pcdqn.cli"]
 LOCAL_URL = "postgresql://sb3pcdqn:sb3pcdqn@127.0.0.1:5432/postgres"
 GRID = """\
 name: shared

@@ -18,7 +18,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 import uuid
 import warnings
@@ -30,9 +29,8 @@ from typing import Any
 import optuna
 import pytest
 import yaml
+from cli_helpers import CLI, run_cases
 
-_EXE = shutil.which("sb3-pcdqn")
-CLI = [_EXE] if _EXE else [sys.executable, "-m", "sb3_pcdqn.cli"]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DEFAULT_POSTGRES = "postgresql://sb3pcdqn:sb3pcdqn@127.0.0.1:5432/postgres"
 # tune.py DEFAULT_SEARCH: the five pheromone / reward knobs and their documented ranges
@@ -445,10 +443,7 @@ def _bad_tune_run(case: str, root: Path) -> tuple[subprocess.CompletedProcess[st
 @pytest.fixture(scope="module")
 def bad_tune_results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """Every bad-input case, run up to four at a time (each one is a fresh process: ~2 s of imports)."""
-    root = tmp_path_factory.mktemp("bad_tune")
-    with ThreadPoolExecutor(max_workers=4) as pool:
-        futures = {case: pool.submit(_bad_tune_run, case, root) for case in BAD_TUNE}
-        return {case: future.result() for case, future in futures.items()}
+    return run_cases(BAD_TUNE, _bad_tune_run, tmp_path_factory.mktemp("bad_tune"))
 
 
 @pytest.mark.parametrize("case", list(BAD_TUNE))

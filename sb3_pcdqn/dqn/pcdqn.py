@@ -78,6 +78,7 @@ class PCDQN(TrialBudgetMixin, DQN):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": DuelingDQNPolicy}
+    guard_divergence: ClassVar[bool] = False  # train() checks every loss itself
     replay_buffer: PrioritizedReplayBuffer
 
     def __init__(

@@ -13,7 +13,7 @@ Mixed into :class:`~sb3_pcdqn.dqn.pcdqn.PCDQN` and into the external baselines :
 from __future__ import annotations
 
 import sys
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 from sb3_contrib import QRDQN
@@ -32,8 +32,9 @@ class DivergenceError(ValueError):
 class DivergenceGuard(BaseCallback):
     """Stops ``learn`` with :class:`DivergenceError` once the Q-network's parameters are not all finite.
 
-    For the learners that do not check their loss themselves (SB3's ``DQN``, sb3-contrib's
-    ``QRDQN``; PCDQN checks every loss). Looks every ``every`` calls, so the check costs little.
+    :class:`TrialBudgetMixin` adds one to every ``learn`` of the learners that do not check their
+    loss themselves (SB3's ``DQN``, sb3-contrib's ``QRDQN``; PCDQN checks every loss). Looks every
+    ``every`` calls, so the check costs little.
     """
 
     def __init__(self, every: int = 500) -> None:
@@ -57,6 +58,8 @@ class TrialBudgetMixin:
 
     trials_done: int = 0
     _total_trials: int | None = None
+    #: add a :class:`DivergenceGuard` to every ``learn`` (off for learners that check their own loss)
+    guard_divergence: ClassVar[bool] = True
     num_timesteps: int
     _current_progress_remaining: float
     ep_info_buffer: Any
@@ -105,7 +108,7 @@ class TrialBudgetMixin:
         if reset_num_timesteps:
             self.trials_done = 0
         self._total_trials = None if total_trials is None else int(total_trials) + self.trials_done
-        callbacks: list[BaseCallback] = []
+        callbacks: list[BaseCallback] = [DivergenceGuard()] if self.guard_divergence else []
         if self._total_trials is not None:
             callbacks.append(_StopAfterTrials())
             if progress_bar:

@@ -33,6 +33,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from sb3_pcdqn.experiments.report import _cell_axes, _t_half_width
+
 COMPARE_COLUMNS = ("cell", "seeds", "final_success", "final_ci_low", "final_ci_high", "diff", "diff_ci_low",
                    "diff_ci_high", "p_value", "late_success", "late_std", "peak_success", "peak_trial",
                    "final_return")
@@ -53,8 +55,7 @@ def load_cell(name: str) -> pd.DataFrame:
         frame = frame[frame["variant"].astype(str) == variant]
         if frame.empty:
             raise ValueError(f"{name}: no variant {variant!r} in {path}")
-    columns = list(frame.columns)
-    axes = [a for a in columns[columns.index("run_id") + 1 : columns.index("seed")] if a != "variant" or not sep]
+    axes = [a for a in _cell_axes(frame) if a != "variant" or not sep]
     cells = frame.groupby(axes, dropna=False).ngroups if axes else 1
     if cells != 1:
         raise ValueError(f"{name}: names {cells} cells of {path} (axes {', '.join(axes)}); name one variant")
@@ -108,10 +109,7 @@ def _late(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def _t_interval(values: np.ndarray) -> tuple[float, float]:
-    mean = float(values.mean())
-    if len(values) < 2:
-        return mean, mean
-    half = float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values)))
+    mean, half = float(values.mean()), _t_half_width(values)
     return max(0.0, mean - half), min(1.0, mean + half)
 
 

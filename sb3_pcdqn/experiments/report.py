@@ -51,7 +51,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy import stats
 
-from sb3_pcdqn.experiments import scaling
 from sb3_pcdqn.experiments.runner import DONE, TRIAL_COLUMNS
 
 __all__ = [
@@ -317,6 +316,14 @@ def _median_trials(reach: np.ndarray) -> float:
     return median if math.isfinite(median) else math.nan
 
 
+def _t_half_width(values: np.ndarray) -> float:
+    """Half-width of the t-based 95% CI of the mean of ``values``: ``t(0.975, n-1) * sd / sqrt(n)``; 0 for n < 2."""
+    n = len(values)
+    if n < 2:
+        return 0.0
+    return float(stats.t.ppf(1 - (1 - CI_LEVEL) / 2, n - 1) * values.std(ddof=1) / math.sqrt(n))
+
+
 def _bootstrap_ci(values: np.ndarray) -> tuple[float, float]:
     """95% percentile-bootstrap CI of the IQM of ``values``, resampling them with replacement."""
     rng = np.random.default_rng(BOOTSTRAP_SEED)
@@ -515,6 +522,8 @@ def write_report(out_dir: str | Path, dest: str | Path | None = None) -> dict[st
     _write_atomic(paths["summary_md"], lambda tmp: tmp.write_text(summary_markdown(summary)))
     _write_atomic(paths["fig8"], lambda tmp: plot_outcomes(intervals, tmp))
     _write_atomic(paths["fig9"], lambda tmp: plot_accumulated_reward(intervals, tmp))
+    from sb3_pcdqn.experiments import scaling  # it draws with this module's helpers
+
     if scaling.has_scaling_axis(intervals):
         table = scaling.scaling_table(out_dir, intervals)
         paths["scaling"], paths["scaling_plot"] = folder / "scaling.csv", folder / "scaling.png"

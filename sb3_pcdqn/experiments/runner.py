@@ -38,7 +38,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_pcdqn.dqn.pcdqn import PCDQN
-from sb3_pcdqn.dqn.trials import DivergenceError, DivergenceGuard, TrialDQN, TrialQRDQN
+from sb3_pcdqn.dqn.trials import DivergenceError, TrialDQN, TrialQRDQN
 from sb3_pcdqn.envs.vec_env import MinefieldVecEnv, make_minefield_vec_env
 from sb3_pcdqn.experiments.config import RunConfig
 
@@ -137,9 +137,8 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False) -> dict[str, 
     env = make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env)
     model = build_model(run, env)
     recorder = TrialRecorder()
-    callbacks: list[BaseCallback] = [recorder] if run.learner == "pcdqn" else [recorder, DivergenceGuard()]
     try:
-        model.learn(total_trials=run.train.trials, callback=callbacks, progress_bar=progress)  # type: ignore[call-arg]
+        model.learn(total_trials=run.train.trials, callback=recorder, progress_bar=progress)  # type: ignore[call-arg]
     except DivergenceError as err:  # the folder stays unfinished (no DONE): a rerun starts it again
         raise DivergenceError(f"run {run.run_id}: {err}") from None
     records = recorder.records[: run.train.trials]

@@ -25,7 +25,6 @@ them within one report, not across machines.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -33,7 +32,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import yaml
-from scipy import stats
+
+from sb3_pcdqn.experiments.report import _cell_axes, _figure, _plain, _save, _style_axes, _t_half_width
 
 AXIS = "env.n_agents"
 SCALING_COLUMNS = ("seeds", "final_success", "final_success_ci", "wall_time_s", "agent_steps_per_s",
@@ -42,9 +42,7 @@ SCALING_COLUMNS = ("seeds", "final_success", "final_success_ci", "wall_time_s", 
 
 def has_scaling_axis(intervals: pd.DataFrame) -> bool:
     """Whether the interval table has an ``env.n_agents`` cell axis with more than one value."""
-    columns = list(intervals.columns)
-    axes = columns[columns.index("run_id") + 1 : columns.index("seed")]
-    return AXIS in axes and intervals[AXIS].nunique() > 1
+    return AXIS in _cell_axes(intervals) and intervals[AXIS].nunique() > 1
 
 
 def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
@@ -53,13 +51,12 @@ def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
     Raises ``ValueError`` naming the run when a run's ``run.json`` is missing or lacks its timing.
     """
     runs_dir = Path(out_dir) / "runs"
-    columns = list(intervals.columns)
-    axes = columns[columns.index("run_id") + 1 : columns.index("seed")]
+    axes = _cell_axes(intervals)
     last = intervals.groupby("run_id", sort=False).tail(1)
     rows = []
     for key, frame in last.groupby(axes, sort=False, dropna=False):
         values = key if isinstance(key, tuple) else (key,)
-        cell = {axis: value.item() if isinstance(value, np.generic) else value for axis, value in zip(axes, values)}
+        cell = {axis: _plain(value) for axis, value in zip(axes, values)}
         success = frame["success"].to_numpy(dtype=float)
         timing = np.array([_timing(runs_dir / run_id) for run_id in frame["run_id"]])  # (seeds, 3)
         wall, agent_steps = timing[:, 0], timing[:, 1] / timing[:, 0]
@@ -92,18 +89,9 @@ def _timing(run_dir: Path) -> tuple[float, float, float]:
     return wall, timesteps, slots
 
 
-def _t_half_width(values: np.ndarray) -> float:
-    n = len(values)
-    if n < 2:
-        return 0.0
-    return float(stats.t.ppf(0.975, n - 1) * values.std(ddof=1) / math.sqrt(n))
-
-
 def plot_scaling(table: pd.DataFrame, path: str | Path) -> Path:
     """Two panels against the number of agents (log2 x axis): final success with its 95% CI, and
     training throughput in agent-steps/s (log y axis); a line per combination of the other axes."""
-    from sb3_pcdqn.experiments.report import _figure, _save, _style_axes
-
     others = [c for c in table.columns[: list(table.columns).index("seeds")] if c != AXIS]
     varying = [a for a in others if table[a].nunique(dropna=False) > 1] or others
     fig = _figure(figsize=(8.4, 3.6))

@@ -52,7 +52,7 @@ import optuna
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_pcdqn.dqn.trials import DivergenceError, DivergenceGuard
+from sb3_pcdqn.dqn.trials import DivergenceError
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.experiments.config import (
     ALGO_SCHEMA,
@@ -286,9 +286,8 @@ def _objective(tune: TuneConfig, budget: int) -> Any:
             env = make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=seed, **run.env)
             model = build_model(run, env)
             reporter = _IntervalReporter(trial, run.train.interval, run.env["n_agents"], i * n_intervals)
-            callbacks: list[BaseCallback] = [reporter] if run.learner == "pcdqn" else [reporter, DivergenceGuard()]
             try:
-                model.learn(total_trials=run.train.trials, callback=callbacks)  # type: ignore[call-arg]
+                model.learn(total_trials=run.train.trials, callback=reporter)  # type: ignore[call-arg]
             except DivergenceError as err:  # the trial ends FAIL (caught by the worker), never a best value
                 trial.set_user_attr("diverged", f"seed {seed}: {err}")
                 raise DivergenceError(f"trial {trial.number}, seed {seed}: {err}") from None
