@@ -132,6 +132,19 @@ def _fail(verb: str, message: object) -> int:
     return 2
 
 
+def _os_error(err: OSError) -> str:
+    """``PATH: reason`` for an operating-system error (the folder, for a writer's temporary file)."""
+    import os
+
+    if err.filename is None:
+        return str(err)
+    path = os.fsdecode(err.filename)
+    name = os.path.basename(path)
+    if name.startswith(".") and (".tmp-" in name or name.endswith(".tmp")):
+        path = os.path.dirname(path) or "."
+    return f"{path}: {err.strerror or err}"
+
+
 def _print_rates(rates: dict[str, float]) -> None:
     for name in OUTCOMES:
         print(f"  {name:<10} {rates[name]:7.2%}")
@@ -273,8 +286,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.verb == "compare":
             return _compare(args)
         return _evaluate(args)
-    except (ConfigError, GridBusyError, ValueError, FileNotFoundError) as err:
+    except (ConfigError, GridBusyError, ValueError) as err:
         return _fail(args.verb, err)
+    except OSError as err:  # a missing file, a full disk, a read-only or forbidden folder
+        return _fail(args.verb, _os_error(err))
     except KeyboardInterrupt:
         print(f"sb3-pcdqn {args.verb}: interrupted", file=sys.stderr)
         return 130

@@ -401,7 +401,7 @@ def test_second_grid_process_on_one_folder_is_refused(tmp_path: Path) -> None:
         _kill(first)
     assert still_running, "the first grid finished before the second was refused: inconclusive"
     assert second.returncode == 2
-    assert "another grid process is working on" in second.stderr and "out" in second.stderr
+    assert "another sb3-pcdqn process (grid or tune) is working on" in second.stderr and "out" in second.stderr
     assert len(second.stderr.strip().splitlines()) == 1 and "Traceback" not in second.stderr
     assert second.stdout == ""
 

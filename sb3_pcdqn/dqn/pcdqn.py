@@ -24,6 +24,7 @@ well as timesteps; schedules (exploration, learning rate, beta) then run on the 
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import numpy as np
@@ -36,7 +37,7 @@ from torch.nn import functional as F
 
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
-from sb3_pcdqn.dqn.trials import DivergenceError, TrialBudgetMixin
+from sb3_pcdqn.dqn.trials import Q_LIMIT, DivergenceError, TrialBudgetMixin
 
 
 class PCDQN(TrialBudgetMixin, DQN):
@@ -196,9 +197,11 @@ class PCDQN(TrialBudgetMixin, DQN):
             current = q_online.gather(1, data.actions.long())
             td_error = target - current
             loss = (data.weights * F.smooth_l1_loss(current, target, reduction="none")).mean()
-            if not th.isfinite(loss):
+            value = loss.item()
+            if not value <= Q_LIMIT:  # NaN fails this too
+                what = "non-finite loss" if not math.isfinite(value) else f"loss beyond {Q_LIMIT:g}"
                 raise DivergenceError(
-                    f"non-finite loss ({loss.item()}) at gradient step {self._n_updates + len(losses) + 1} "
+                    f"{what} ({value:.3g}) at gradient step {self._n_updates + len(losses) + 1} "
                     f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
                 )
             self.policy.optimizer.zero_grad()

@@ -25,16 +25,22 @@ _NO_LIMIT = sys.maxsize // 4
 SelfTrialBudget = TypeVar("SelfTrialBudget", bound="TrialBudgetMixin")
 
 
+#: No reward of the minefield is more than a few units a step, so Q-values (at most that over 1 - gamma,
+#: or times max_steps) and TD losses stay far below this unless training has diverged.
+Q_LIMIT = 1e6
+
+
 class DivergenceError(ValueError):
-    """Training produced a non-finite loss or non-finite network parameters; the message names the step."""
+    """Training diverged: a non-finite or absurd loss, Q-values or network parameters; the message names the step."""
 
 
 class DivergenceGuard(BaseCallback):
-    """Stops ``learn`` with :class:`DivergenceError` once the Q-network's parameters are not all finite.
+    """Stops ``learn`` with :class:`DivergenceError` once the Q-network has diverged.
 
-    :class:`TrialBudgetMixin` adds one to every ``learn`` of the learners that do not check their
-    loss themselves (SB3's ``DQN``, sb3-contrib's ``QRDQN``; PCDQN checks every loss). Looks every
-    ``every`` calls, so the check costs little.
+    Every ``every`` calls it checks that the network's parameters are finite and that the Q-values
+    (quantiles for QR-DQN) of the current observations are within :data:`Q_LIMIT` in magnitude.
+    :class:`TrialBudgetMixin` adds one to every ``learn`` of the learners that do not check their loss
+    themselves (SB3's ``DQN``, sb3-contrib's ``QRDQN``; PCDQN checks every loss).
     """
 
     def __init__(self, every: int = 500) -> None:
@@ -45,10 +51,20 @@ class DivergenceGuard(BaseCallback):
         if self.n_calls % self.every == 0:
             import torch as th
 
-            if not all(bool(th.isfinite(p).all()) for p in self.model.policy.parameters()):
+            model: Any = self.model
+            if not all(bool(th.isfinite(p).all()) for p in model.policy.parameters()):
                 raise DivergenceError(
-                    f"non-finite Q-network parameters by timestep {self.model.num_timesteps}: the Q-network "
+                    f"non-finite Q-network parameters by timestep {model.num_timesteps}: the Q-network "
                     "diverged; lower the learning rate"
+                )
+            net = model.q_net if hasattr(model, "q_net") else model.quantile_net
+            with th.no_grad():
+                obs, _ = model.policy.obs_to_tensor(self.locals["new_obs"])
+                largest = float(net(obs).abs().max())
+            if not largest <= Q_LIMIT:
+                raise DivergenceError(
+                    f"Q-values up to {largest:.3g} (beyond {Q_LIMIT:g}) by timestep {model.num_timesteps}: "
+                    "the Q-network diverged; lower the learning rate"
                 )
         return True
 

@@ -17,6 +17,7 @@ The folder lock is then held only while grid files and the report are written.
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import multiprocessing
@@ -35,7 +36,11 @@ from typing import Any
 import yaml
 
 from sb3_pcdqn.experiments.config import ConfigError, GridConfig, RunConfig
-from sb3_pcdqn.experiments.runner import is_finished, run_one, write_atomic
+from sb3_pcdqn.experiments.runner import is_finished, remove_temporaries, run_one, write_atomic
+
+#: errors of a run that every other run would hit too (the output folder cannot take files): the grid
+#: stops at the first of them instead of failing run after run.
+OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG})
 
 
 class GridBusyError(RuntimeError):
@@ -54,20 +59,23 @@ class GridResult:
 
 @contextmanager
 def folder_lock(out_dir: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``out_dir/.lock`` (raise :class:`GridBusyError` if taken)."""
+    """Hold an exclusive lock on ``out_dir/.lock`` (raise :class:`GridBusyError` if taken).
+
+    ``grid`` holds it while it works on a folder, ``tune`` while it works with the embedded storage.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / ".lock", "a+") as handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise GridBusyError(f"another grid process is working on {out_dir}") from None
+            raise GridBusyError(f"another sb3-pcdqn process (grid or tune) is working on {out_dir}") from None
         try:
             yield
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Worker initializer: ask Linux to SIGKILL this process when its parent dies."""
     if sys.platform.startswith("linux"):
         import ctypes
@@ -99,13 +107,15 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
     runs = grid.runs()
     result = GridResult()
     with folder_lock(out):
-        _write_grid_files(grid, out, command)
+        remove_temporaries(out)
         todo: list[RunConfig] = []
         for run in runs:
             if is_finished(out / "runs" / run.run_id):
+                check_finished_run(run, out / "runs" / run.run_id)
                 result.skipped.append(run.run_id)
             else:
                 todo.append(run)
+        _write_grid_files(grid, out, command)
         t0 = time.perf_counter()
         _execute(todo, out, jobs, progress, result, total=len(runs))
         _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
@@ -117,7 +127,7 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
 
 
 @contextmanager
-def _brief_lock(out_dir: Path) -> Iterator[None]:
+def brief_lock(out_dir: Path) -> Iterator[None]:
     """Wait for the folder lock (shared grids hold it only to write grid files and the report)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / ".lock", "a+") as handle:
@@ -150,7 +160,11 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
             time.sleep(0.5)  # the creating worker is still queueing the runs
     if study.user_attrs.get("run_ids") != ids:
         raise ConfigError(f"study {name!r} in the storage holds another grid; pass another --study", key="--study")
-    with _brief_lock(out):
+    with brief_lock(out):
+        remove_temporaries(out)
+        for run in runs:
+            if is_finished(out / "runs" / run.run_id):
+                check_finished_run(run, out / "runs" / run.run_id)
         _write_grid_files(grid, out, command)
     result = GridResult()
 
@@ -183,13 +197,44 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
             break  # the queue is empty (or the objective failed before taking a run)
         bar.update(1)
     bar.close()
-    with _brief_lock(out):
+    with brief_lock(out):
         _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
         if report and all(is_finished(out / "runs" / i) for i in ids):
             from sb3_pcdqn.experiments.report import write_report
 
             result.report = write_report(out)
     return result
+
+
+def check_finished_run(run: RunConfig, run_dir: Path) -> None:
+    """Raise :class:`ConfigError` when the finished run in ``run_dir`` was made with another config.
+
+    A grid file edited after a grid ran must not silently reuse the old runs under the same ids.
+    """
+    path = run_dir / "config.yaml"
+    try:
+        saved = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ConfigError(f"cannot read {path}: {type(err).__name__}; delete {run_dir} to run it again",
+                          key=run.run_id) from None
+    wanted = yaml.safe_load(yaml.safe_dump(run.to_dict(), sort_keys=False))  # the same YAML round trip
+    if saved != wanted:
+        where = _first_difference(saved, wanted)
+        raise ConfigError(f"the finished run in {run_dir} was made with another config ({where}); use another "
+                          f"--out, or delete {run_dir} to run it again", key=run.run_id)
+
+
+def _first_difference(old: Any, new: Any, path: str = "") -> str:
+    """``key.path: OLD on disk, NEW in the grid`` for the first place two YAML documents differ."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in [*old, *(k for k in new if k not in old)]:
+            if old.get(key, _MISSING) != new.get(key, _MISSING):
+                return _first_difference(old.get(key, _MISSING), new.get(key, _MISSING), f"{path}.{key}".lstrip("."))
+    shown = ["(absent)" if v is _MISSING else repr(v) for v in (old, new)]
+    return f"{path or 'config'}: {shown[0]} on disk, {shown[1]} in the grid"
+
+
+_MISSING = object()
 
 
 def _write_grid_files(grid: GridConfig, out: Path, command: list[str] | None) -> None:
@@ -220,11 +265,12 @@ def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result
                     run_one(run, out / "runs" / run.run_id)
                     result.done.append(run.run_id)
                 except Exception as err:  # a failed run is reported; the grid goes on
+                    _stop_on_output_error(err)
                     result.failed[run.run_id] = f"{type(err).__name__}: {err}"
                 bar.update(1)
             return
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_die_with_parent) as pool:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=die_with_parent) as pool:
             futures = {pool.submit(_run_in_worker, run.to_dict(), str(out / "runs" / run.run_id)): run.run_id
                        for run in todo}
             for future in as_completed(futures):
@@ -233,7 +279,16 @@ def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result
                     future.result()
                     result.done.append(run_id)
                 except Exception as err:
+                    if isinstance(err, OSError) and err.errno in OUTPUT_ERRNOS:
+                        pool.shutdown(wait=True, cancel_futures=True)  # runs in flight end (or fail) first
+                    _stop_on_output_error(err)
                     result.failed[run_id] = f"{type(err).__name__}: {err}"
                 bar.update(1)
     finally:
         bar.close()
+
+
+def _stop_on_output_error(err: Exception) -> None:
+    """Re-raise ``err`` when the output folder cannot take files (disk full, read-only, no permission)."""
+    if isinstance(err, OSError) and err.errno in OUTPUT_ERRNOS:
+        raise err

@@ -10,7 +10,8 @@ A run folder holds, in the order they are written:
 ``DONE``         the completion marker, written last
 
 Every file is written to a temporary name and renamed into place, so a killed run leaves no
-truncated file, and a folder without ``DONE`` is an unfinished run that a rerun starts again.
+truncated file, and a folder without ``DONE`` is an unfinished run that a rerun starts again. A run
+that fails (an error, not a kill) removes its folder, so nothing half-written stays behind.
 
 Learners: ``pcdqn`` (:class:`~sb3_pcdqn.PCDQN`), and the external baselines ``sb3_dqn`` (SB3's
 ``DQN``) and ``qrdqn`` (sb3-contrib's ``QRDQN``), both with trial budgets
@@ -63,6 +64,25 @@ def write_atomic(path: Path, data: str | bytes) -> None:
 
 def is_finished(run_dir: Path) -> bool:
     return (Path(run_dir) / DONE).is_file()
+
+
+def remove_temporaries(folder: Path) -> list[Path]:
+    """Delete the temporary files a killed writer left in ``folder`` (not below it); returns them.
+
+    They are the hidden ``.NAME.tmp-PID`` files of :func:`write_atomic` and ``.NAME.XXXX.tmp`` of the
+    report's writer. Call it only while holding the folder's lock, when no writer can be working.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    stale = [p for p in folder.iterdir() if _is_temporary(p) and p.is_file()]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
+def _is_temporary(path: Path) -> bool:
+    return path.name.startswith(".") and (".tmp-" in path.name or path.name.endswith(".tmp"))
 
 
 class TrialRecorder(BaseCallback):
@@ -128,9 +148,33 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False) -> dict[str, 
 
     run_dir = Path(run_dir)
     if run_dir.exists():
+        _check_run_folder(run_dir)
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
     torch.set_num_threads(1)
+    try:
+        return _train_into(run, run_dir, progress)
+    except Exception:  # a failed run leaves no folder behind (a killed one leaves it without DONE)
+        shutil.rmtree(run_dir, ignore_errors=True)
+        raise
+
+
+def _check_run_folder(run_dir: Path) -> None:
+    """Refuse to empty a folder that is not a run folder (a mistyped ``--out`` must not delete anything).
+
+    A run folder is one with a ``config.yaml`` (written first by every run), or an empty one.
+    """
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir} exists and is not a folder; pass a new or empty run folder")
+    if (run_dir / "config.yaml").is_file():
+        return
+    for path in run_dir.iterdir():
+        if not _is_temporary(path):
+            raise ValueError(f"{run_dir} is not a run folder (it holds {path.name!r} and no config.yaml); pass a "
+                             "new or empty run folder")
+
+
+def _train_into(run: RunConfig, run_dir: Path, progress: bool) -> dict[str, Any]:
     write_atomic(run_dir / "config.yaml", yaml.safe_dump(run.to_dict(), sort_keys=False))
     started = datetime.now(timezone.utc)
     t0 = time.perf_counter()
@@ -139,7 +183,7 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False) -> dict[str, 
     recorder = TrialRecorder()
     try:
         model.learn(total_trials=run.train.trials, callback=recorder, progress_bar=progress)  # type: ignore[call-arg]
-    except DivergenceError as err:  # the folder stays unfinished (no DONE): a rerun starts it again
+    except DivergenceError as err:
         raise DivergenceError(f"run {run.run_id}: {err}") from None
     records = recorder.records[: run.train.trials]
     write_atomic(run_dir / "trials.csv", trials_csv(records))

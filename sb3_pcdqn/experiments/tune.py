@@ -40,6 +40,7 @@ trial's values as a fragment that ``grid`` and ``train`` take with ``--override`
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing
 import sys
@@ -65,7 +66,8 @@ from sb3_pcdqn.experiments.config import (
     parse_grid,
     read_yaml,
 )
-from sb3_pcdqn.experiments.runner import build_model, write_atomic
+from sb3_pcdqn.experiments.grid import brief_lock, folder_lock
+from sb3_pcdqn.experiments.runner import build_model, remove_temporaries, write_atomic
 
 ALIASES = {"sigma": "env.sigma", "lambda": "env.lambda_", "beta": "env.beta", "rho": "env.evaporation",
            "c": "env.c"}
@@ -405,18 +407,73 @@ def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, job
         storage_for(url)  # fail early on a bad URL, before anything is written
     out.mkdir(parents=True, exist_ok=True)
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # errors are one line; "study created" is not news
-    _study(tune, url, name)  # create the study once, before the workers race for it
-    if jobs == 1:
-        worker(str(tune_path), url, name, n_trials)
-    else:
-        context = multiprocessing.get_context("spawn")
-        procs = [context.Process(target=worker, args=(str(tune_path), url, name, n_trials)) for _ in range(jobs)]
-        for proc in procs:
-            proc.start()
-        for proc in procs:
-            proc.join()
-    study = optuna.load_study(study_name=name, storage=storage_for(url))
-    return write_outputs(study, tune, out, url)
+    # With the embedded storage one tune process at a time works on a folder (and so on its study): trials
+    # left RUNNING are a killed process's, failed and queued again here. With a shared storage, workers
+    # share the folder too and hold the lock only to write the outputs; heartbeats retry their trials.
+    with folder_lock(out) if storage is None else contextlib.nullcontext():
+        study = _study(tune, url, name)  # create the study once, before the workers race for it
+        if storage is None:
+            remove_temporaries(out)
+            retry_orphans(study)
+        if jobs == 1:
+            worker(str(tune_path), url, name, n_trials)
+        else:
+            _run_workers(jobs, str(tune_path), url, name, n_trials)
+        study = optuna.load_study(study_name=name, storage=storage_for(url))
+        with contextlib.nullcontext() if storage is None else brief_lock(out):
+            return write_outputs(study, tune, out, url)
+
+
+def retry_orphans(study: optuna.Study) -> list[int]:
+    """Fail every RUNNING trial of ``study`` and queue it again (as a stale heartbeat would); their numbers.
+
+    Only for a study no live process works on (the embedded storage under the folder lock).
+    """
+    storage = study._storage
+    callback = storage.get_heartbeat_stale_trial_callback() if isinstance(storage, optuna.storages.RDBStorage) \
+        else None
+    failed = []
+    for trial in study.get_trials(deepcopy=True, states=(optuna.trial.TrialState.RUNNING,)):
+        try:
+            storage.set_trial_state_values(trial._trial_id, state=optuna.trial.TrialState.FAIL)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            continue
+        failed.append(trial.number)
+        if callback is not None:
+            callback(study, storage.get_trial(trial._trial_id))
+    return failed
+
+
+def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int) -> None:
+    """``jobs`` worker processes (they die with this one); raise the first one's error, if any."""
+    context = multiprocessing.get_context("spawn")
+    errors = context.SimpleQueue()
+    procs = [context.Process(target=_worker_process, args=(tune_path, url, name, budget, errors))
+             for _ in range(jobs)]
+    for proc in procs:
+        proc.start()
+    for proc in procs:
+        proc.join()
+    if not errors.empty():
+        raise TuneError(errors.get())
+    if any(proc.exitcode for proc in procs):
+        codes = ", ".join(str(proc.exitcode) for proc in procs)
+        raise TuneError(f"a tune worker process ended abnormally (exit codes {codes})")
+
+
+def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any) -> None:
+    from sb3_pcdqn.experiments.grid import die_with_parent
+
+    die_with_parent()
+    try:
+        worker(tune_path, url, name, budget)
+    except Exception as err:  # one line for the parent to raise; no traceback on the worker's stderr
+        errors.put(str(err).splitlines()[0] if str(err) else type(err).__name__)
+        sys.exit(1)
+
+
+class TuneError(ValueError):
+    """A tune worker failed; the message is its error."""
 
 
 def write_outputs(study: optuna.Study, tune: TuneConfig, out: Path, url: str) -> dict[str, Any]:
