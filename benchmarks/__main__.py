@@ -2,7 +2,8 @@
 
 A benchmark is a module with ``add_arguments(parser)`` and ``run(args) -> dict``: ``run`` prints its
 table, and this dispatcher prints the returned dict (plus ``benchmark`` and ``machine``) as the last
-line of stdout. Register a new one with one line in :data:`BENCHMARKS`.
+line of stdout. Register a new one with one line in :data:`BENCHMARKS`. ``python -m benchmarks all``
+(``benchmarks/report.py``, the same interface) runs every one of them and writes the report.
 """
 
 from __future__ import annotations
@@ -22,24 +23,28 @@ BENCHMARKS: dict[str, str] = {
     "env": "benchmarks.env",
     "per": "benchmarks.per",
     "train": "benchmarks.train",
+    "memory": "benchmarks.memory",
+    "scaling": "benchmarks.scaling",
 }
+#: every command: the benchmarks, and ``all``, which runs each of them in turn and writes reports/benchmarks.md
+COMMANDS: dict[str, str] = {**BENCHMARKS, "all": "benchmarks.report"}
 
 
 def main(argv: list[str] | None = None) -> int:
     """Dispatch ``argv`` (default ``sys.argv[1:]``) to one benchmark; returns the exit code."""
     argv = sys.argv[1:] if argv is None else argv
-    known = ", ".join(BENCHMARKS)
+    known = ", ".join(COMMANDS)
     if not argv or argv[0] in ("-h", "--help"):
         print(f"usage: python -m benchmarks NAME [options]  (NAME one of: {known}; NAME --help for options)")
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
-    if name not in BENCHMARKS:
+    if name not in COMMANDS:
         print(f"unknown benchmark {name!r}; known benchmarks: {known}", file=sys.stderr)
         return 2
 
     from benchmarks._common import emit_json, machine_info
 
-    module = importlib.import_module(BENCHMARKS[name])
+    module = importlib.import_module(COMMANDS[name])
     summary = (module.__doc__ or "").strip().split("\n")[0]
     parser = argparse.ArgumentParser(prog=f"python -m benchmarks {name}", description=summary)
     module.add_arguments(parser)

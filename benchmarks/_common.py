@@ -113,6 +113,23 @@ def print_table(rows: Sequence[Mapping[str, Any]]) -> None:
         print(line(values))
 
 
+def markdown_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None) -> str:
+    """``rows`` as a Markdown table (columns: ``columns`` or the first row's keys), cells as in :func:`print_table`.
+
+    Numeric columns are right-aligned; a missing value or None is ``-``.
+    """
+    if not rows:
+        return ""
+    headers = list(rows[0]) if columns is None else list(columns)
+    numeric = [all(isinstance(row.get(h), (int, float)) or row.get(h) is None for row in rows) for h in headers]
+    lines = [
+        "| " + " | ".join(headers) + " |",
+        "|" + "|".join("---:" if r else "---" for r in numeric) + "|",
+    ]
+    lines += ["| " + " | ".join(_cell(row.get(h)).replace("|", "\\|") for h in headers) + " |" for row in rows]
+    return "\n".join(lines)
+
+
 def _cell(value: Any) -> str:
     if value is None:
         return "-"

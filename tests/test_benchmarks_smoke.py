@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+BENCHMARK_ORDER = ("env", "per", "train", "memory", "scaling")
 RATES = ("agent_steps_per_s", "active_agent_steps_per_s", "supersuit_agent_steps_per_s", "vs_supersuit")
 
 
@@ -63,8 +65,130 @@ def test_train_benchmark_ends_with_one_json_line() -> None:
     assert result["settings"]["learning_starts"] < result["timesteps"]
 
 
+def test_scaling_benchmark_covers_worlds_agents_and_field_size() -> None:
+    result = _last_json(_benchmarks("scaling", "--seconds", "0.1", "--repeats", "1"))
+    assert result["benchmark"] == "scaling"
+    axes: dict[str, list[dict]] = {}
+    for case in result["cases"]:
+        axes.setdefault(case["axis"], []).append(case)
+        assert case["slots"] == case["worlds"] * case["agents"]
+        assert case["us_per_step"] == pytest.approx(case["us_per_agent_step"] * case["slots"])
+        assert case["us_per_agent_step"] == pytest.approx(1e6 / case["agent_steps_per_s"])
+        assert 0 < case["active_share"] <= 1
+        assert case["us_per_active_agent_step"] == pytest.approx(case["us_per_agent_step"] / case["active_share"])
+    assert [c["worlds"] for c in axes["worlds"]] == [1, 16, 64, 256]
+    assert [(c["agents"], c["slots"]) for c in axes["agents"]] == [(4, 1024), (16, 1024), (64, 1024)]
+    assert [(c["size"], c["mines"], c["max_steps"]) for c in axes["field"]] == [
+        (16, 15, 30),
+        (32, 60, 120 // 2),
+        (64, 240, 120),
+    ]
+    assert axes["agents"][0] == {**axes["field"][0], "axis": "agents"}  # the shared case is measured once
+    ratios = result["agent_step_cost_ratios"]
+    assert ratios["worlds_1_vs_256"] == pytest.approx(
+        axes["worlds"][0]["us_per_agent_step"] / axes["worlds"][-1]["us_per_agent_step"]
+    )
+    assert all(math.isfinite(v) and v > 0 for v in ratios.values())
+
+
+def _check_memory_rows(result: dict, capacity: int) -> None:
+    """Sanity of the memory benchmark's figures: real bytes at least the raw bytes, finite ratios."""
+    rows = {row["buffer"]: row for row in result["buffers"]}
+    obs_dim = result["obs_shape"][0]
+    assert result["raw_row_bytes"] == 2 * obs_dim * 4 + 1 + 4 + 1
+    for name, row in rows.items():
+        assert row["capacity"] == capacity
+        tree = (2 * capacity - 1) * 8 if name in ("ours", "cpprb") else 0
+        assert row["raw_bytes"] == capacity * result["raw_row_bytes"] + tree, name
+        assert row["rss_bytes"] is not None and row["rss_bytes"] > 0.5 * row["raw_bytes"], name
+        assert math.isfinite(row["rss_vs_raw"]) and row["rss_vs_raw"] == pytest.approx(
+            row["rss_bytes"] / row["raw_bytes"]
+        )
+    ours = rows["ours"]
+    # every stored field at least as wide as its raw need, plus the tree: above raw, but not wildly
+    assert ours["raw_bytes"] <= ours["nbytes"] < 2 * ours["raw_bytes"]
+    assert result["nbytes_vs_raw"] == pytest.approx(ours["nbytes"] / ours["raw_bytes"]) and result["nbytes_vs_raw"] >= 1
+    fields = {f["field"]: f["nbytes"] for f in ours["fields"]}
+    assert fields["observations"] == fields["next_observations"] == capacity * obs_dim * 4
+    assert fields["tree.nodes"] >= (2 * capacity - 1) * 8
+    assert ours["nbytes"] == sum(fields.values())
+
+
+def test_memory_benchmark_measures_every_buffer_against_raw_bytes() -> None:
+    proc = _benchmarks("memory", "--capacity", "20000", "--same-process")
+    result = _last_json(proc)
+    assert result["benchmark"] == "memory"
+    assert (result["capacity"], result["isolation"], result["n_actions"]) == (20_000, "same-process", 8)
+    assert result["obs_shape"] == [34]  # the paper task: 4 agents on 16x16 with 15 mines
+    assert [row["buffer"] for row in result["buffers"]] == ["ours", "cpprb", "sb3"] and result["skipped"] == []
+    assert result["buffers"][1]["nbytes"] is None  # cpprb: resident set only
+    assert result["buffers"][2]["nbytes"] >= result["buffers"][2]["raw_bytes"]
+    _check_memory_rows(result, 20_000)
+
+
+def test_memory_benchmark_in_fresh_processes() -> None:
+    proc = _benchmarks("memory", "--capacity", "20000", "--buffers", "ours", "sb3")
+    result = _last_json(proc)
+    assert result["isolation"] == "subprocess"
+    assert [row["buffer"] for row in result["buffers"]] == ["ours", "sb3"]
+    _check_memory_rows(result, 20_000)
+
+
+def test_memory_benchmark_refuses_a_buffer_over_the_limit_in_one_line() -> None:
+    proc = _benchmarks("memory", "--capacity", "20000", "--max-gib", "0.001")
+    assert proc.returncode == 1 and proc.stdout == ""
+    assert len(proc.stderr.strip().splitlines()) == 1 and "--max-gib" in proc.stderr
+
+
+def test_all_quick_writes_the_report_and_its_json(tmp_path: Path) -> None:
+    out = tmp_path / "nested" / "benchmarks.md"
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "all", "--quick", "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    summary = _last_json(proc)
+    assert summary["benchmark"] == "all" and summary["quick"] is True
+    assert summary["out"] == str(out) and [r["benchmark"] for r in summary["runs"]] == list(BENCHMARK_ORDER)
+    assert all(r["returncode"] == 0 for r in summary["runs"])
+    assert sorted(p.name for p in out.parent.iterdir()) == ["benchmarks.json", "benchmarks.md"]  # no temp files left
+
+    document = json.loads(out.with_suffix(".json").read_text())
+    results = {r["benchmark"]: r for r in document["results"]}
+    assert list(results) == list(BENCHMARK_ORDER)
+    assert document["quick"] is True and document["command"] == f"python -m benchmarks all --quick --out {out}"
+    assert {"cpu_count", "python", "numpy"} <= set(document["machine"])
+    statuses = {f"{t['benchmark']}.{t['key']}": t["status"] for t in document["targets"]}
+    assert statuses == summary["targets"]
+    assert set(statuses) == {"env.agent_steps_per_s", "env.vs_supersuit", "per.vs_cpprb", "train.vs_sb3_dqn"}
+    assert statuses["per.vs_cpprb"] == "n/a"  # quick: 10,000 rows, the target is for 1,000,000
+    assert all(s in ("met", "missed") for k, s in statuses.items() if k != "per.vs_cpprb")
+    assert results["env"]["vs_supersuit"] > 1 and results["memory"]["nbytes_vs_raw"] >= 1
+    assert {c["axis"] for c in results["scaling"]["cases"]} == {"worlds", "agents", "field"}
+
+    report = out.read_text()
+    assert report.startswith("# Benchmarks\n")
+    assert f"`python -m benchmarks all --quick --out {out}`" in report and "Quick run" in report
+    for heading in (
+        "## Headlines",
+        "## Environment throughput against SuperSuit",
+        "## Prioritized replay against cpprb",
+        "## Training throughput against SB3's DQN",
+        "## Replay memory against raw bytes",
+        "## Scaling: worlds, agents, field size, replay capacity",
+    ):
+        assert heading in report, heading
+    for row in ("| ours | 256 | 4 | 1,024 | on | arrival |", "| supersuit | 16 |", "| 10,000 | 256 |", "| sb3 |"):
+        assert row in report, row
+    missed = [k for k, s in statuses.items() if s == "missed"]
+    assert ("### Targets missed" in report) == bool(missed)
+
+
 def test_unknown_benchmark_exits_2_naming_the_known_ones() -> None:
     proc = _benchmarks("no-such-benchmark")
     assert proc.returncode == 2
     assert proc.stdout == ""
-    assert len(proc.stderr.strip().splitlines()) == 1 and "env" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert all(name in proc.stderr for name in (*BENCHMARK_ORDER, "all"))
