@@ -4,15 +4,21 @@ from __future__ import annotations
 
 import base64
 import csv
+import io
 import json
+import os
 import pathlib
 import pickle
+import re
 import shutil
+import struct
 import zipfile
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pytest
+import torch
 import yaml
 from PIL import Image
 from sb3_contrib import QRDQN
@@ -225,7 +231,7 @@ def test_weights_that_do_not_fit_the_config_are_refused(trained, tmp_path):
 def test_unknown_learner_is_refused(trained, tmp_path):
     config = run_config("ppo", {})
     path = rewrite_zip(trained["pcdqn"][1], tmp_path / "model.zip", {CONFIG_MEMBER: yaml.safe_dump(config).encode()})
-    with pytest.raises(ValueError, match="'learner' must be one of"):
+    with pytest.raises(ValueError, match=r"sb3_pcdqn\.yaml: learner: must be one of .*got 'ppo'"):
         read_run_config(path)
 
 
@@ -233,3 +239,378 @@ def test_copy_keeps_working(trained, tmp_path):
     """A zip moved away from its run folder still evaluates: its config travels inside it."""
     shutil.copy(trained["sb3_dqn"][1], tmp_path / "elsewhere.zip")
     assert sum(evaluate(tmp_path / "elsewhere.zip", trials=2, seed=1)["rates"].values()) == pytest.approx(1.0)
+
+
+# ---------------------------------------------------------------------------- what is read, and how
+class _Recorder:
+    """Wraps the unpicklers, the torch and SB3 loaders and zip member reads; records each call."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        import cloudpickle
+        import torch
+        from stable_baselines3.common import base_class, save_util
+
+        self.calls: list[tuple[str, Any]] = []
+        self.members: list[str] = []
+
+        def record(owner: Any, name: str, describe=lambda *a, **k: None) -> None:
+            original = getattr(owner, name)
+            label = f"{owner.__name__.rpartition('.')[2]}.{name}"
+
+            def wrapper(*args, **kwargs):
+                self.calls.append((label, describe(*args, **kwargs)))
+                return original(*args, **kwargs)
+
+            monkeypatch.setattr(owner, name, wrapper)
+
+        for owner, name in ((pickle, "loads"), (pickle, "load"), (cloudpickle, "loads"), (cloudpickle, "load"),
+                            (save_util, "load_from_zip_file"), (base_class, "load_from_zip_file"),
+                            (save_util, "json_to_data"), (yaml, "unsafe_load"), (yaml, "full_load")):
+            record(owner, name)
+        record(torch, "load", lambda *a, **k: k.get("weights_only"))
+        record(yaml, "load", lambda stream, Loader, **k: Loader.__name__)
+        load = base_class.BaseAlgorithm.__dict__["load"].__func__  # a classmethod: wrap its function
+
+        def load_wrapper(cls, *args, **kwargs):
+            self.calls.append(("BaseAlgorithm.load", cls.__name__))
+            return load(cls, *args, **kwargs)
+
+        monkeypatch.setattr(base_class.BaseAlgorithm, "load", classmethod(load_wrapper))
+
+        class Unpickler(pickle.Unpickler):
+            def load(inner):
+                self.calls.append(("pickle.Unpickler.load", None))
+                return super().load()
+
+        monkeypatch.setattr(pickle, "Unpickler", Unpickler)
+        original_open = zipfile.ZipFile.open
+
+        def open_member(archive, name, *args, **kwargs):
+            self.members.append(name.filename if isinstance(name, zipfile.ZipInfo) else name)
+            return original_open(archive, name, *args, **kwargs)
+
+        monkeypatch.setattr(zipfile.ZipFile, "open", open_member)
+
+    def unpickling(self) -> list[tuple[str, Any]]:
+        """Every call that can unpickle: all but torch.load(weights_only=True) and safe YAML loads."""
+        return [(name, arg) for name, arg in self.calls
+                if not (name == "torch.load" and arg is True) and not (name == "yaml.load" and arg == "SafeLoader")]
+
+
+@pytest.mark.parametrize("key", ["pcdqn", "sb3_dqn", "qrdqn"])
+def test_without_trust_nothing_is_unpickled_and_only_two_members_are_read(trained, monkeypatch, key):
+    """The audit of evaluate.py, enforced: the config by yaml.safe_load, the weights by
+    torch.load(weights_only=True); no pickle, cloudpickle or SB3 loader; data is never opened."""
+    recorder = _Recorder(monkeypatch)
+    rates = evaluate(trained[key][1], trials=2, seed=0)["rates"]
+    assert sum(rates.values()) == pytest.approx(1.0)
+    assert recorder.unpickling() == []
+    assert ("torch.load", True) in recorder.calls and ("yaml.load", "SafeLoader") in recorder.calls
+    assert set(recorder.members) == {CONFIG_MEMBER, "policy.pth"}
+
+
+def test_the_recorder_sees_sb3s_unpickling_with_trust(trained, monkeypatch):
+    """The control of the test above: with trust the same recorder sees the data member unpickled."""
+    recorder = _Recorder(monkeypatch)
+    evaluate(trained["pcdqn"][1], trials=2, seed=0, trust=True)
+    names = {name for name, _ in recorder.unpickling()}
+    assert {"BaseAlgorithm.load", "base_class.load_from_zip_file", "save_util.json_to_data",
+            "cloudpickle.loads"} <= names
+    assert "data" in recorder.members
+
+
+# ---------------------------------------------------------------------------- hostile files
+def zip_of(path: pathlib.Path, members: dict[str, bytes], compression: int = zipfile.ZIP_STORED) -> pathlib.Path:
+    with zipfile.ZipFile(path, "w", compression=compression) as archive:
+        for name, raw in members.items():
+            archive.writestr(name, raw)
+    return path
+
+
+def members_of(path: pathlib.Path) -> dict[str, bytes]:
+    with zipfile.ZipFile(path) as archive:
+        return {name: archive.read(name) for name in archive.namelist()}
+
+
+def patch_central(raw: bytes, name: str, offset: int, fmt: str, value: int) -> bytes:
+    """``raw`` (a zip) with one field of ``name``'s central directory record replaced (APPNOTE 4.3.12)."""
+    out = bytearray(raw)
+    at = out.find(b"PK\x01\x02")
+    while at >= 0:
+        length = struct.unpack_from("<H", out, at + 28)[0]
+        if out[at + 46: at + 46 + length] == name.encode():
+            struct.pack_into(fmt, out, at + offset, value)
+            return bytes(out)
+        at = out.find(b"PK\x01\x02", at + 4)
+    raise AssertionError(f"{name} not in the central directory")
+
+
+def torch_bytes(obj: Any) -> bytes:
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    return buffer.getvalue()
+
+
+def pcdqn_config(**changes: Any) -> dict:
+    """The pcdqn model's run config with ``section__key=value`` (or ``section=value``) changes."""
+    config = run_config("pcdqn", {})
+    for key, value in changes.items():
+        section, _, knob = key.partition("__")
+        config[section] = {**config[section], knob: value} if knob else value
+    return config
+
+
+Build = Callable[[dict, pathlib.Path], pathlib.Path]  # (trained models, tmp folder) -> the file to evaluate
+
+
+def model_with(config: dict | None = None, text: bytes | None = None, policy: Any = None,
+               extra: dict[str, bytes] | None = None) -> Build:
+    """The trained pcdqn zip with another config (a mapping or raw ``text``), ``policy.pth`` or more members.
+
+    ``policy``: the raw bytes, or a function of the trained models giving them or an object to ``torch.save``."""
+    def build(trained: dict, tmp: pathlib.Path) -> pathlib.Path:
+        members = members_of(trained["pcdqn"][1])
+        if config is not None or text is not None:
+            members[CONFIG_MEMBER] = text if text is not None else yaml.safe_dump(config).encode()
+        if policy is not None:
+            value = policy(trained) if callable(policy) else policy
+            members["policy.pth"] = value if isinstance(value, bytes) else torch_bytes(value)
+        return zip_of(tmp / "model.zip", {**members, **(extra or {})})
+    return build
+
+
+def patched(name: str, offset: int, fmt: str, value: int) -> Build:
+    """The trained pcdqn zip with one field of a member's central directory record changed."""
+    def build(trained: dict, tmp: pathlib.Path) -> pathlib.Path:
+        raw = model_with()(trained, tmp).read_bytes()
+        (tmp / "model.zip").write_bytes(patch_central(raw, name, offset, fmt, value))
+        return tmp / "model.zip"
+    return build
+
+
+def zip_holding(members: dict[str, bytes]) -> Build:
+    return lambda trained, tmp: zip_of(tmp / "model.zip", members)
+
+
+def raw_file(content: Callable[[dict], bytes]) -> Build:
+    def build(trained: dict, tmp: pathlib.Path) -> pathlib.Path:
+        (tmp / "model.zip").write_bytes(content(trained))
+        return tmp / "model.zip"
+    return build
+
+
+def other_package(cls_name: str, config: dict | None = None) -> Build:
+    """A model of another class saved by plain ``model.save`` on the minefield env; ``config``: a config.yaml beside."""
+    def build(trained: dict, tmp: pathlib.Path) -> pathlib.Path:
+        from stable_baselines3 import PPO
+
+        cls, kwargs = {"PPO": (PPO, {"n_steps": 16, "batch_size": 16}), "DQN": (DQN, {}), "QRDQN": (QRDQN, {}),
+                       "PCDQN": (PCDQN, {})}[cls_name]
+        cls("MlpPolicy", make_minefield_vec_env(seed=0, **ENV), seed=0, **kwargs).save(tmp / "model.zip")
+        if config is not None:
+            (tmp / "config.yaml").write_text(yaml.safe_dump(config))
+        return tmp / "model.zip"
+    return build
+
+
+def other_weights(key: str, learner: str) -> Build:
+    """The trained ``key`` model's zip with a config that names ``learner``."""
+    return lambda trained, tmp: rewrite_zip(trained[key][1], tmp / "model.zip",
+                                            {CONFIG_MEMBER: yaml.safe_dump(run_config(learner, {})).encode()})
+
+
+def lying_size(trained: dict, tmp: pathlib.Path) -> pathlib.Path:
+    """policy.pth: 4 MiB that deflate to a few KiB, declared as 100 bytes."""
+    members = members_of(trained["pcdqn"][1])
+    members["policy.pth"] += bytes(4 << 20)
+    path = zip_of(tmp / "model.zip", members, compression=zipfile.ZIP_DEFLATED)
+    path.write_bytes(patch_central(path.read_bytes(), "policy.pth", 24, "<L", 100))
+    return path
+
+
+def cut_after_policy(trained: dict) -> bytes:
+    """The pcdqn zip cut where policy.pth's (stored) bytes end: torch's own archive is then last in the file."""
+    path = trained["pcdqn"][1]
+    with zipfile.ZipFile(path) as archive:
+        info = archive.getinfo("policy.pth")
+        assert info.compress_type == zipfile.ZIP_STORED
+        raw = path.read_bytes()
+        return raw[: raw.index(archive.read(info)) + info.compress_size]
+
+
+def a_folder(trained: dict, tmp: pathlib.Path) -> pathlib.Path:
+    shutil.copy(trained["pcdqn"][1], tmp / "model.zip")
+    return tmp
+
+
+def a_fifo(trained: dict, tmp: pathlib.Path) -> pathlib.Path:
+    os.mkfifo(tmp / "model.zip")
+    return tmp / "model.zip"
+
+
+class _Touch:
+    """Unpickling this creates the file named in ``_MARKER``: the payload of a crafted policy.pth."""
+
+    def __reduce__(self):
+        return (pathlib.Path.touch, (_MARKER[0],))
+
+
+_MARKER: list[pathlib.Path] = []
+
+
+def billion_laughs(levels: int = 9) -> bytes:
+    """A run config whose learner is 9**9 references (small in memory as YAML builds it, huge as text)."""
+    anchors = ["  a0: &a0 [lol]"] + [f"  a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, levels + 1)]
+    body = yaml.safe_dump({k: v for k, v in pcdqn_config(learner="LEARNER").items() if k != "cell"})
+    return ("cell:\n" + "\n".join(anchors) + "\n" + body.replace("LEARNER", f"*a{levels}")).encode()
+
+
+def views_of_one_number(trained: dict) -> dict:
+    """Weights named as pcdqn's, each a broadcast view (stride 0) of one stored number."""
+    one = torch.zeros(1)
+    return {"q_net.q_net.trunk.0.weight": one.expand(10**6, 32), "q_net.q_net.trunk.2.weight": one.expand(10**6, 10**6),
+            "q_net.q_net.value_advantage.weight": one.expand(9, 10**6)}
+
+
+# case: (how the file is made, a regex its one-line error matches)
+HOSTILE: dict[str, tuple[Build, str]] = {
+    # other packages, and models saved without their run config
+    "sb3_ppo": (other_package("PPO"), r"no run config found: .*plain model\.save\(\).*save_model$"),
+    "sb3_dqn": (other_package("DQN"), r"no run config found"),
+    "sb3_contrib_qrdqn": (other_package("QRDQN"), r"no run config found"),
+    "pcdqn_plain_save": (other_package("PCDQN"), r"no run config found"),
+    "ppo_with_a_pcdqn_config_beside": (other_package("PPO", run_config("pcdqn", {})),
+                                       r"do not fit the pcdqn network.*actor-critic policy \(PPO, A2C\)"),
+    "qrdqn_weights_pcdqn_config": (other_weights("qrdqn", "pcdqn"),
+                                   r"do not fit the pcdqn network.*look like the weights of a qrdqn network"),
+    "dqn_weights_qrdqn_config": (other_weights("sb3_dqn", "qrdqn"),
+                                 r"do not fit the qrdqn network.*look like the weights of an sb3_dqn network"),
+    # zips of something else
+    "readme_only": (zip_holding({"README.md": b"# hello\n"}),
+                    r"not an SB3 model zip \(no 'policy.pth' member; members: 'README.md'\)$"),
+    "wheel": (zip_holding({"pkg/__init__.py": b"", "pkg-1.0.dist-info/METADATA": b"x",
+                           "pkg-1.0.dist-info/RECORD": b""}),
+              r"no 'policy.pth' member; members: 'pkg-1.0.dist-info/METADATA'"),
+    "policy_pth_a_folder": (zip_holding({"policy.pth/": b"", "policy.pth/data.pkl": b"x", CONFIG_MEMBER: b"{}"}),
+                            r"no 'policy.pth' member; members: 'policy.pth/'"),
+    "parent_paths_only": (zip_holding({"../policy.pth": b"x", f"../{CONFIG_MEMBER}": b""}),
+                          r"no 'policy.pth' member; members: '../policy.pth', '../sb3_pcdqn.yaml'\)"),
+    # the config
+    "config_a_list": (model_with(text=b"- pcdqn\n- env\n"), r"yaml: the run config must be a mapping, got list"),
+    "config_a_string": (model_with(text=b"hello"), r"must be a mapping, got str"),
+    "config_empty": (model_with(text=b""), r"must be a mapping, got NoneType"),
+    "config_not_yaml": (model_with(text=b"env: {size: [8, }\n"), r"yaml: not valid YAML \(while parsing"),
+    "config_not_utf8": (model_with(text=b"learner: \xff\xfe pcdqn\n"), r"not valid YAML \(unacceptable character"),
+    "config_deeply_nested": (model_with(text=b"[" * 3_000), r"not valid YAML \(.*recursion"),
+    "config_billion_laughs": (model_with(text=billion_laughs()), r"learner: must be one of pcdqn, .*got \[\[\[\["),
+    "config_unknown_key": (model_with({**pcdqn_config(), "colour": "red"}),
+                           r"unknown key\(s\) \['colour'\]; a run config holds name, run_id"),
+    "config_unknown_learner": (model_with(pcdqn_config(learner="ppo")),
+                               r"learner: must be one of pcdqn, sb3_dqn, qrdqn .*got 'ppo'"),
+    "config_env_not_a_mapping": (model_with(pcdqn_config(env=[8, 2])),
+                                 r"env: must be a mapping of minefield knobs, got \[8, 2\]"),
+    "config_unknown_env_knob": (model_with(pcdqn_config(env__colour=3)),
+                                r"env: not a valid minefield: unknown minefield knob.*colour"),
+    "config_env_out_of_range": (model_with(pcdqn_config(env__size=-1)),
+                                r"env: not a valid minefield: size must be an integer .*got -1"),
+    "config_env_wrong_type": (model_with(pcdqn_config(env__sigma="much")),
+                              r"env: not a valid minefield: sigma must be a number in \[0, 1\], got 'much'"),
+    "config_env_value_a_list": (model_with(pcdqn_config(env__size=[8])),
+                                r"env\.size: not a minefield knob value: \[8\]"),
+    "config_env_knob_a_number": (model_with(text=yaml.safe_dump(pcdqn_config(env={1: 2})).encode()),
+                                 r"env: knob names are strings, got 1"),
+    "config_too_many_worlds": (model_with(pcdqn_config(train__n_worlds=10**6)),
+                               r"env: 1000000 worlds of 8x8 cells .* more than an evaluation builds"),
+    "config_algo_unknown_key": (model_with(pcdqn_config(algo__learning_rat=0.1)),
+                                r"algo\.learning_rat: unknown key; known: learning_rate"),
+    "config_algo_bad_value": (model_with(pcdqn_config(algo__net_arch="wide")),
+                              r"algo\.net_arch: must be a list of positive integers \(layer widths\), got 'wide'"),
+    "config_algo_other_learner": (model_with(pcdqn_config(learner="sb3_dqn", algo={"dueling": True})),
+                                  r"algo\.dueling: does not apply to learner 'sb3_dqn'"),
+    "config_policy_kwargs_other_key": (model_with(pcdqn_config(algo__policy_kwargs={"activation_fn": "tanh"})),
+                                       r"algo\.policy_kwargs\.activation_fn: unknown key; known: net_arch, dueling"),
+    "config_train_unknown_key": (model_with(pcdqn_config(train__epochs=3)),
+                                 r"train\.epochs: unknown key; known: trials, interval, n_worlds"),
+    "config_train_n_worlds_zero": (model_with(pcdqn_config(train__n_worlds=0)),
+                                   r"train\.n_worlds: must be an integer >= 1, got 0"),
+    "config_declares_2_mib": (patched(CONFIG_MEMBER, 24, "<L", 2 << 20),
+                              r"'sb3_pcdqn.yaml' holds 2097152 bytes uncompressed, more than the 1 MiB this reader"),
+    # the weights
+    "weights_other_n_agents": (model_with(pcdqn_config(env__n_agents=3)),
+                               r"observation size mismatch: .* size 32 .* gives 33"),
+    "weights_other_actions": (model_with(pcdqn_config(env__actions="turn5")),
+                              r"do not fit the pcdqn network .*5 actions\): q_net\.q_net\.value_advantage\.weight: "
+                              r"saved \(9, 256\), built \(6, 256\)"),
+    "weights_other_net_arch": (model_with(pcdqn_config(algo__net_arch=[64])),
+                               r"do not fit the pcdqn network .*saved \(256, 32\), built \(64, 32\)"),
+    "weights_far_fewer_than_configured": (model_with(pcdqn_config(algo__net_arch=[10**6] * 3)),
+                                          r"at least 2000\d+ weights in 4 layers, 'policy.pth' holds 2\d+ numbers"),
+    "weights_views_of_one_number": (model_with(pcdqn_config(algo__net_arch=[10**6, 10**6]), policy=views_of_one_number),
+                                    r"at least \d+ weights in 3 layers, 'policy.pth' holds 1 numbers in 3 matrices"),
+    "weights_integers": (model_with(policy=lambda t: {k: v.long() for k, v in t["pcdqn"][0].policy.state_dict().items()
+                                                      }),
+                         r"q_net\.q_net\.trunk\.0\.weight: saved torch\.int64, built torch\.float32"),
+    "policy_text": (model_with(policy=b"hello"), r"'policy.pth' is not a PyTorch file, or a damaged one"),
+    "policy_empty": (model_with(policy=b""), r"'policy.pth' is not a PyTorch file, .*EOFError"),
+    "policy_a_list": (model_with(policy=lambda t: [1, 2]), r"does not hold a state dict of tensors \(it holds list\)"),
+    "policy_not_tensors": (model_with(policy=lambda t: {"w": 1.0}), r"a state dict of dense tensors \('w': float\)"),
+    "policy_sparse": (model_with(policy=lambda t: {"w": torch.eye(3).to_sparse()}),
+                      r"a state dict of dense tensors \('w': Tensor\)"),
+    "policy_pickled_object": (model_with(policy=lambda t: {"w": _Touch()}),
+                              r"'policy.pth' is not a plain tensor file: torch.load\(weights_only=True\) refused it "
+                              r"\(Unsupported global: .*\); it holds Python objects .*\(--trust\) refuses it too$"),
+    "policy_plain_pickle": (model_with(policy=lambda t: pickle.dumps({"w": _Touch()})),
+                            r"'policy.pth' is not a plain tensor file"),
+    "policy_declares_2_gib": (patched("policy.pth", 24, "<L", 2 << 30),
+                              r"'policy.pth' holds 2147483648 bytes uncompressed, more than the 1 GiB this reader"),
+    "policy_declares_less_than_it_holds": (lying_size, r"'policy.pth' is damaged or unreadable \(BadZipFile: Bad CRC"),
+    "policy_encrypted": (patched("policy.pth", 8, "<H", 1),
+                         r"'policy.pth' is damaged or unreadable \(RuntimeError: .*encrypted"),
+    "policy_unknown_compression": (patched("policy.pth", 10, "<H", 99),
+                                   r"damaged or unreadable \(NotImplementedError: That compression method"),
+    # not a zip at all
+    "empty_file": (raw_file(lambda t: b""), r"empty file \(0 bytes\)"),
+    "truncated_to_the_torch_archive": (raw_file(cut_after_policy),
+                                       r"not a zip file, or a corrupted one \(.*at byte \d+: the file is truncated"),
+    "a_folder": (a_folder, r": is a folder, not a model zip; did you mean .*model\.zip\?$"),
+    "a_fifo": (a_fifo, r"not a regular file"),
+    "missing": (lambda trained, tmp: tmp / "nothing.zip", r"nothing\.zip: no such file$"),
+}
+
+
+@pytest.mark.parametrize("case", list(HOSTILE))
+def test_hostile_file_gives_one_clear_line(trained, tmp_path, case):
+    build, expected = HOSTILE[case]
+    _MARKER[:] = [tmp_path / "pwned"]
+    path = build(trained, tmp_path)
+    for trust in (False, True):
+        with pytest.raises((ValueError, FileNotFoundError)) as error:
+            evaluate(path, trials=1, seed=0, trust=trust)
+        message = str(error.value)
+        assert re.search(expected, message), message
+        assert "\n" not in message and len(message) < 700, message
+        assert str(path) in message or str(path.parent / "config.yaml") in message, message
+        assert not _MARKER[0].exists()  # a pickled payload never ran, with or without trust
+
+
+def test_members_with_parent_paths_are_never_extracted(trained, tmp_path):
+    """Members are read into memory by name, never written out: a ``../x`` member is just ignored."""
+    (tmp_path / "run").mkdir()
+    path = model_with(extra={"../evil": b"x"})(trained, tmp_path / "run")
+    assert "../evil" in members_of(path)
+    assert sum(evaluate(path, trials=2, seed=0)["rates"].values()) == pytest.approx(1.0)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["model.zip", "run"]
+
+
+def test_a_field_of_another_size_takes_the_same_weights(trained, tmp_path):
+    """Observations do not depend on the field's size: weights trained on 8x8 play a 12x12 field."""
+    path = model_with(pcdqn_config(env__size=12, env__n_mines=8))(trained, tmp_path)
+    assert sum(evaluate(path, trials=2, seed=0)["rates"].values()) == pytest.approx(1.0)
+
+
+def test_a_plain_save_evaluates_with_the_run_config_beside_it(trained, tmp_path):
+    path = other_package("PCDQN", run_config("pcdqn", {"net_arch": [64]}))(trained, tmp_path)
+    with pytest.raises(ValueError, match=r"do not fit the pcdqn network built from .*config\.yaml"):  # [256] was saved
+        evaluate(path, trials=1, seed=0)
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(run_config("pcdqn", {})))
+    assert sum(evaluate(path, trials=2, seed=0)["rates"].values()) == pytest.approx(1.0)

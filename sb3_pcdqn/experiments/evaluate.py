@@ -1,16 +1,17 @@
 """Evaluate a saved model: greedy trials on the env its config describes, a trials CSV, a GIF (SPEC 6).
 
 A model zip written by the runner is an SB3 zip (``model.save``) with one extra member,
-``sb3_pcdqn.yaml``, holding the run's resolved config:
+``sb3_pcdqn.yaml``, holding the run's resolved config (``RunConfig.to_dict``):
 
 =========  ===========================================================================================
 key        content
 =========  ===========================================================================================
 learner    ``pcdqn``, ``sb3_dqn`` or ``qrdqn``
 env        the minefield knobs, as given to :func:`sb3_pcdqn.make_minefield_vec_env`
-algo       the learner's kwargs; the network is built from ``net_arch`` (all learners, default
-           ``[256]``), ``dueling`` (default True) and ``dueling_net_arch`` (default ``[]``) for pcdqn,
-           ``n_quantiles`` (default 50) for qrdqn (each also read from ``algo.policy_kwargs``)
+algo       the learner's kwargs (checked as a grid file's ``algo``); the network is built from
+           ``net_arch`` (all learners, default ``[256]``), ``dueling`` (default True) and
+           ``dueling_net_arch`` (default ``[]``) for pcdqn, ``n_quantiles`` (default 50) for qrdqn
+           (each also read from ``algo.policy_kwargs``)
 train      ``trials``, ``interval``, ``n_worlds`` (the evaluation's default number of worlds)
 name, ...  ``name``, ``run_id``, ``cell``, ``seed``: not used here
 =========  ===========================================================================================
@@ -19,20 +20,35 @@ A zip without that member takes its config from ``config.yaml`` beside it (the r
 
 **Loading is safe by default.** An SB3 zip's ``data`` member stores objects (schedules, spaces, the
 policy class, ...) as cloudpickle, and unpickling runs whatever code the file's author put there.
-:func:`load_policy` (and :func:`evaluate`) without ``trust`` never reads ``data``: the network is built
-from the YAML config (``yaml.safe_load``) and its weights are read from ``policy.pth`` by
-``torch.load(..., weights_only=True)``, which only accepts tensors and plain containers. Pass
-``trust=True`` only for zips you made yourself: it loads through the learner's own ``load``.
+Without ``trust`` exactly two members are read, and nothing is unpickled:
+
+- ``sb3_pcdqn.yaml`` (or ``config.yaml`` beside the zip), at most 1 MiB, by ``yaml.safe_load``;
+- ``policy.pth``, at most 1 GiB, by ``torch.load(..., weights_only=True)``, which accepts only
+  tensors and plain containers.
+
+The network is built from the config and must take exactly the saved tensors. ``data`` and the other
+members are never opened. Pass ``trust=True`` only for zips you made yourself: after the same checks
+it loads through the learner's own ``load``, which unpickles ``data``.
+
+Anything wrong with the file (not a zip, damaged, from another package, a config or weights that do
+not describe a model of this package) is a ``ValueError`` (a missing file: ``FileNotFoundError``)
+whose message is one line naming the file and the problem.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import os
 import pickle
+import re
+import reprlib
+import stat
+import warnings
 import zipfile
-import zlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,17 +63,33 @@ from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.render import _AGENTS, render_world
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.evaluation import outcome_rates, run_trials
-from sb3_pcdqn.experiments.config import LEARNERS
+from sb3_pcdqn.experiments.config import ALGO_SCHEMA, LEARNERS, TRAIN_SCHEMA, ConfigError, RunConfig
 from sb3_pcdqn.experiments.runner import CONFIG_MEMBER, trials_csv, write_atomic
 
-"""Name of the zip member holding the run's config."""
 FALLBACK_CONFIG = "config.yaml"
-"""The run folder's config, read when the zip has no :data:`CONFIG_MEMBER`."""
+"""The run folder's config, read when the zip has no ``CONFIG_MEMBER`` (``sb3_pcdqn.yaml``)."""
 POLICY_MEMBER = "policy.pth"
-"""Columns of the trials CSV (the runner's ``trials.csv`` layout)."""
+"""The zip member holding the policy's state dict (online and target networks)."""
+MAX_CONFIG_BYTES = 1 << 20
+"""Largest config read (1 MiB; a run config is about 1 KiB)."""
+MAX_POLICY_BYTES = 1 << 30
+"""Largest ``policy.pth`` read (1 GiB; a [256] network for 64 agents takes about 200 KiB)."""
+MAX_CELLS = 1 << 24
+"""Largest evaluation env built from a saved config, in cells over all worlds (n_worlds x size^2)."""
+MAX_SLOTS = 1 << 16
+"""Largest evaluation env built from a saved config, in agents over all worlds (n_worlds x n_agents)."""
 
+_RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunConfig))
+_NETWORK_KEYS = ("net_arch", "dueling", "dueling_net_arch", "n_quantiles")
 _DEFAULT_NET_ARCH = [256]
 _DEFAULT_N_QUANTILES = 50
+# the names of a known network's tensors (online and target), for a hint when the saved weights are of
+# another kind than the config's learner: (pattern every key matches, learner or None, what it is)
+_FAMILIES = ((r"quantile_net(_target)?\.", "qrdqn", "a qrdqn network"),
+             (r"q_net(_target)?\.q_net\.(trunk|q|value|advantage)", "pcdqn", "a pcdqn network"),
+             (r"q_net(_target)?\.q_net\.\d", "sb3_dqn", "an sb3_dqn network"),
+             (r"(mlp_extractor|action_net|value_net)\.", None, "an actor-critic policy (PPO, A2C), not a Q-network"),
+             (r"(actor|critic)(_target)?\.", None, "an actor-critic policy (SAC, TD3, DDPG), not a Q-network"))
 _GIF_TRIALS = 3  # trials of world 0 drawn in the GIF (fewer when fewer are evaluated)
 _GIF_MAX_FRAMES = 600
 _GIF_FRAME_MS = 250  # 4 fps
@@ -65,101 +97,270 @@ _GIF_TRIAL_END_MS = 1000  # the last frame of a trial stays longer
 _GIF_CELL = 24  # pixels per cell
 _CRASHES = (OUTCOMES.index("hit_mine") + 1, OUTCOMES.index("collision") + 1)  # outcome codes marked x
 
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = 60
+
+
+def _one_line(text: object, limit: int = 300) -> str:
+    """``text`` on one line: control characters and whitespace runs become one space, then cut to ``limit``."""
+    flat = " ".join(re.sub(r"\x1b\[[0-9;]*m|[\x00-\x1f\x7f]", " ", str(text)).split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+def _show(value: Any) -> str:
+    """A short one-line repr of a value read from a file (bounded even for huge or self-referencing ones)."""
+    return _one_line(_REPR.repr(value), limit=120)
+
+
+def _size(n: int) -> str:
+    return f"{n >> 30} GiB" if n >= 1 << 30 else f"{n >> 20} MiB" if n >= 1 << 20 else f"{n} bytes"
+
+
+@dataclass(frozen=True)
+class _SavedModel:
+    """What a model zip holds, read and checked: its config, the task and network it describes, the weights."""
+
+    config: dict[str, Any]
+    source: str  # where the config was read from, for messages
+    task: MinefieldConfig
+    network: dict[str, Any]  # the policy constructor's network kwargs
+    state: dict[str, th.Tensor]
+
 
 # ---------------------------------------------------------------------------- reading the zip
-def _open_zip(zip_path: Path) -> zipfile.ZipFile:
+def _check_path(zip_path: Path) -> None:
     try:
-        return zipfile.ZipFile(zip_path)
-    except zipfile.BadZipFile as e:
-        raise ValueError(f"{zip_path}: not a zip file, or a corrupted one ({e})") from e
+        mode = zip_path.stat().st_mode
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{zip_path}: no such file") from None
+    except OSError as e:
+        raise ValueError(f"{zip_path}: cannot be read ({e.strerror or e})") from None
+    if stat.S_ISDIR(mode):
+        inside = zip_path / "model.zip"
+        hint = f"; did you mean {inside}?" if inside.is_file() else ""
+        raise ValueError(f"{zip_path}: is a folder, not a model zip{hint}")
+    if not stat.S_ISREG(mode):
+        raise ValueError(f"{zip_path}: not a regular file, so not a model zip")
 
 
-def _read_member(archive: zipfile.ZipFile, name: str, zip_path: Path) -> bytes:
+@contextmanager
+def _archive(zip_path: Path) -> Iterator[zipfile.ZipFile]:
+    """The zip, open; any failure to read its directory is a ``ValueError`` naming the file."""
+    _check_path(zip_path)
     try:
-        return archive.read(name)
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as e:
-        raise ValueError(f"{zip_path}: member {name!r} is corrupted ({e})") from e
+        f = open(zip_path, "rb")
+    except OSError as e:
+        raise ValueError(f"{zip_path}: cannot be read ({e.strerror or e})") from None
+    with f:
+        if os.fstat(f.fileno()).st_size == 0:
+            raise ValueError(f"{zip_path}: empty file (0 bytes), not a model zip")
+        try:
+            archive = zipfile.ZipFile(f)
+        except Exception as e:  # BadZipFile, and ValueError, OSError, EOFError, ... on a damaged directory
+            raise ValueError(f"{zip_path}: not a zip file, or a corrupted one ({_one_line(e)})") from None
+        with archive:
+            yield archive
+
+
+def _read_member(archive: zipfile.ZipFile, name: str, limit: int, zip_path: Path) -> bytes:
+    """The bytes of member ``name``, refused unread if it declares more than ``limit`` bytes."""
+    info = archive.getinfo(name)
+
+    def too_big(size: str) -> ValueError:
+        return ValueError(f"{zip_path}: member {name!r} holds {size} bytes uncompressed, more than the "
+                          f"{_size(limit)} this reader accepts; the zip is damaged or not a model zip")
+
+    if info.file_size > limit:
+        raise too_big(str(info.file_size))
+    try:
+        with archive.open(info) as member:
+            data = member.read(limit + 1)  # zipfile stops at the declared size and checks the CRC there
+    except Exception as e:  # BadZipFile (bad CRC), zlib.error, EOFError, NotImplementedError (compression),
+        # RuntimeError (encrypted), ... on a damaged member
+        raise ValueError(f"{zip_path}: member {name!r} is damaged or unreadable ({type(e).__name__}: "
+                         f"{_one_line(e)})") from None
+    if len(data) > limit:
+        raise too_big(f"more than {limit}")
+    return data
+
+
+def _members(names: list[str]) -> str:
+    shown = ", ".join(_show(n) for n in sorted(names)[:8])
+    return f"{shown}, and {len(names) - 8} more" if len(names) > 8 else shown or "none"
+
+
+def _config_text(archive: zipfile.ZipFile, zip_path: Path) -> tuple[bytes, str]:
+    """The config's bytes and where they come from: the zip's member, else ``config.yaml`` beside the zip."""
+    if CONFIG_MEMBER in archive.namelist():
+        return _read_member(archive, CONFIG_MEMBER, MAX_CONFIG_BYTES, zip_path), f"{zip_path}:{CONFIG_MEMBER}"
+    fallback = zip_path.parent / FALLBACK_CONFIG
+    if not fallback.is_file():
+        raise ValueError(
+            f"{zip_path}: no run config found: the zip has no {CONFIG_MEMBER!r} member and there is no "
+            f"{FALLBACK_CONFIG} beside it; a zip saved by plain model.save() does not record the environment it "
+            f"was trained on: put the run's {FALLBACK_CONFIG} beside it, or save with "
+            "sb3_pcdqn.experiments.runner.save_model"
+        )
+    try:
+        with open(fallback, "rb") as f:
+            text = f.read(MAX_CONFIG_BYTES + 1)
+    except OSError as e:
+        raise ValueError(f"{fallback}: cannot be read ({e.strerror or e})") from None
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ValueError(f"{fallback}: more than the {_size(MAX_CONFIG_BYTES)} a run config may take")
+    return text, str(fallback)
+
+
+def _parse_config(text: bytes, source: str) -> tuple[dict[str, Any], MinefieldConfig, dict[str, Any]]:
+    """The config (``yaml.safe_load``), checked; with the task it describes and the network kwargs."""
+    try:
+        config = yaml.safe_load(text)
+    except Exception as e:  # YAMLError, and ValueError (a bad date), RecursionError (deep nesting), ...
+        raise ValueError(f"{source}: not valid YAML ({_one_line(e)})") from None
+    if not isinstance(config, dict):
+        raise ValueError(f"{source}: the run config must be a mapping, got {type(config).__name__}")
+    unknown = [k for k in config if k not in _RUN_KEYS]
+    if unknown:
+        raise ConfigError(f"unknown key(s) {_show(unknown)}; a run config holds {', '.join(_RUN_KEYS)}", source)
+    learner = config.get("learner")
+    if learner not in LEARNERS:
+        raise ConfigError(f"must be one of {', '.join(LEARNERS)} (the learners this package evaluates), "
+                          f"got {_show(learner)}", source, "learner")
+    task = _task(config.get("env"), source)
+    network = _network_kwargs(learner, config.get("algo"), source)
+    train = _section(config.get("train"), source, "train")
+    for key, value in train.items():
+        _check_value(TRAIN_SCHEMA.get(key), key, value, source, "train", list(TRAIN_SCHEMA))
+    return config, task, network
+
+
+def _section(value: Any, source: str, name: str) -> dict[Any, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(f"must be a mapping, got {_show(value)}", source, name)
+    return value
+
+
+def _check_value(schema: tuple[Callable[[Any], Any], str] | None, key: Any, value: Any, source: str, section: str,
+                 known: list[str]) -> Any:
+    """``value`` through a config schema check (see :mod:`sb3_pcdqn.experiments.config`); None: unknown key."""
+    where = f"{section}.{_show(key) if not isinstance(key, str) else key}"
+    if schema is None:
+        raise ConfigError(f"unknown key; known: {', '.join(known)}", source, where)
+    check, text = schema
+    try:
+        return check(value)
+    except ValueError:
+        raise ConfigError(f"must be {text}, got {_show(value)}", source, where) from None
+
+
+def _task(env: Any, source: str) -> MinefieldConfig:
+    if not isinstance(env, dict):
+        raise ConfigError(f"must be a mapping of minefield knobs, got {_show(env)}", source, "env")
+    for key, value in env.items():
+        if not isinstance(key, str):
+            raise ConfigError(f"knob names are strings, got {_show(key)}", source, "env")
+        if not isinstance(value, (str, int, float)) or len(str(value)) > 100:  # no lists, maps, or long texts
+            raise ConfigError(f"not a minefield knob value: {_show(value)}", source, f"env.{key}")
+    try:
+        return MinefieldConfig.from_kwargs(**env)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"not a valid minefield: {_one_line(e)}", source, "env") from None
+
+
+def _network_kwargs(learner: str, algo: Any, source: str) -> dict[str, Any]:
+    """The policy constructor's network kwargs for the config's learner, defaults filled in.
+
+    Every ``algo`` key is checked as a grid file's (:data:`~sb3_pcdqn.experiments.config.ALGO_SCHEMA`);
+    ``algo.policy_kwargs`` may repeat the network keys, and wins.
+    """
+    algo = _section(algo, source, "algo")
+    policy_kwargs = _section(algo.get("policy_kwargs"), source, "algo.policy_kwargs")
+    values: dict[str, Any] = {}
+    for key, value in algo.items():
+        if key != "policy_kwargs":
+            values[key] = _check_algo_value(learner, key, value, source, "algo", [*ALGO_SCHEMA, "policy_kwargs"])
+    for key, value in policy_kwargs.items():
+        values[key] = _check_algo_value(learner, key, value, source, "algo.policy_kwargs", list(_NETWORK_KEYS))
+    kwargs: dict[str, Any] = {"net_arch": list(values.get("net_arch", _DEFAULT_NET_ARCH))}
+    if learner == "pcdqn":
+        kwargs["dueling"] = values.get("dueling", True)
+        kwargs["dueling_net_arch"] = list(values.get("dueling_net_arch", []))
+    elif learner == "qrdqn":
+        kwargs["n_quantiles"] = values.get("n_quantiles", _DEFAULT_N_QUANTILES)
+    return kwargs
+
+
+def _check_algo_value(learner: str, key: Any, value: Any, source: str, section: str, known: list[str]) -> Any:
+    schema = ALGO_SCHEMA.get(key) if key in known else None
+    checked = _check_value(schema[0] if schema else None, key, value, source, section, known)
+    if schema and learner not in schema[1]:
+        raise ConfigError(f"does not apply to learner {learner!r} (it applies to {', '.join(schema[1])})",
+                          source, f"{section}.{key}")
+    return checked
+
+
+def _load_state(raw: bytes, zip_path: Path) -> dict[str, th.Tensor]:
+    """``policy.pth`` as a state dict, by ``torch.load(weights_only=True)`` (never unpickles code)."""
+    where = f"{zip_path}: {POLICY_MEMBER!r}"
+    try:
+        with warnings.catch_warnings():  # e.g. a pickle protocol torch did not write: the error says enough
+            warnings.simplefilter("ignore")
+            state = th.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        if "Weights only load failed" not in str(e):
+            raise ValueError(f"{where} is not a PyTorch file, or a damaged one ({_one_line(e)})") from None
+        found = re.search(r"WeightsUnpickler error:\s*(.+?)(?:\.\s|\n\n|$)", str(e), flags=re.S)
+        raise ValueError(
+            f"{where} is not a plain tensor file: torch.load(weights_only=True) refused it "
+            f"({_one_line(found.group(1) if found else e, limit=160)}); it holds Python objects other than "
+            "tensors, or is damaged: nothing in it is unpickled here, and SB3's own loader (--trust) refuses it too"
+        ) from None
+    except Exception as e:  # RuntimeError, EOFError, KeyError, ... on a damaged or foreign file
+        raise ValueError(f"{where} is not a PyTorch file, or a damaged one ({type(e).__name__}: "
+                         f"{_one_line(e)})") from None
+    if not isinstance(state, Mapping) or not state:
+        raise ValueError(f"{where} does not hold a state dict of tensors (it holds {type(state).__name__})")
+    for key, value in state.items():
+        if not isinstance(key, str) or not isinstance(value, th.Tensor) or value.layout != th.strided:
+            raise ValueError(f"{where} does not hold a state dict of dense tensors ({_show(key)}: "
+                             f"{type(value).__name__})")
+    return dict(state)
+
+
+def _read_saved(zip_path: Path) -> _SavedModel:
+    with _archive(zip_path) as archive:
+        names = archive.namelist()
+        if POLICY_MEMBER not in names:
+            start = min((info.header_offset for info in archive.infolist()), default=0)
+            if start > 0:  # zipfile found a zip inside the file, e.g. the torch archive of a truncated model
+                raise ValueError(f"{zip_path}: not a zip file, or a corrupted one (the only zip directory found "
+                                 f"is of a zip starting at byte {start}: the file is truncated or damaged)")
+            raise ValueError(f"{zip_path}: not an SB3 model zip (no {POLICY_MEMBER!r} member; members: "
+                             f"{_members(names)})")
+        text, source = _config_text(archive, zip_path)
+        config, task, network = _parse_config(text, source)
+        raw = _read_member(archive, POLICY_MEMBER, MAX_POLICY_BYTES, zip_path)
+    return _SavedModel(config, source, task, network, _load_state(raw, zip_path))
 
 
 def read_run_config(zip_path: str | os.PathLike[str]) -> dict[str, Any]:
     """The run config saved with a model: the zip's ``sb3_pcdqn.yaml``, else ``config.yaml`` beside it.
 
-    Read with ``yaml.safe_load``; checked for a known ``learner`` and an ``env`` mapping.
+    Read with ``yaml.safe_load`` and checked: the keys of a run config only, a known ``learner``, valid
+    ``env`` knobs, ``algo`` and ``train`` keys as a grid file takes them.
 
     :raises ValueError: the file is not a (readable) zip, neither config exists, or the config is malformed.
+    :raises FileNotFoundError: there is no such file.
     """
     zip_path = Path(zip_path)
-    with _open_zip(zip_path) as archive:
-        text = _read_member(archive, CONFIG_MEMBER, zip_path) if CONFIG_MEMBER in archive.namelist() else None
-    source = f"{zip_path}:{CONFIG_MEMBER}"
-    if text is None:
-        fallback = zip_path.parent / FALLBACK_CONFIG
-        if not fallback.is_file():
-            raise ValueError(
-                f"{zip_path}: no run config found: the zip has no {CONFIG_MEMBER!r} member and there is no "
-                f"{FALLBACK_CONFIG} beside it ({fallback}); a zip saved by plain model.save() does not "
-                "record the environment it was trained on"
-            )
-        text, source = fallback.read_bytes(), str(fallback)
-    try:
-        config = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise ValueError(f"{source}: not valid YAML ({e})") from e
-    _check_config(config, source)
-    return config
-
-
-def _check_config(config: Any, source: str) -> None:
-    if not isinstance(config, dict):
-        raise ValueError(f"{source}: the run config must be a mapping, got {type(config).__name__}")
-    if config.get("learner") not in LEARNERS:
-        raise ValueError(f"{source}: 'learner' must be one of {list(LEARNERS)}, got {config.get('learner')!r}")
-    if not isinstance(config.get("env"), dict):
-        raise ValueError(f"{source}: 'env' must be a mapping of minefield knobs, got {config.get('env')!r}")
-    for key in ("algo", "train"):
-        if not isinstance(config.get(key) or {}, dict):
-            raise ValueError(f"{source}: {key!r} must be a mapping, got {config.get(key)!r}")
-
-
-def _read_policy_state(zip_path: Path) -> dict[str, th.Tensor]:
-    """``policy.pth`` of the zip as a state dict, by ``torch.load(weights_only=True)`` (never unpickles code)."""
-    with _open_zip(zip_path) as archive:
-        names = archive.namelist()
-        if POLICY_MEMBER not in names:
-            raise ValueError(
-                f"{zip_path}: not an SB3 model zip (no {POLICY_MEMBER!r} member; members: {sorted(names)})"
-            )
-        raw = _read_member(archive, POLICY_MEMBER, zip_path)
-    try:
-        state = th.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile) as e:
-        raise ValueError(
-            f"{zip_path}: {POLICY_MEMBER!r} is not a plain tensor state dict (refused by "
-            f"torch.load(weights_only=True)): {e}"
-        ) from e
-    if not isinstance(state, Mapping) or not all(isinstance(v, th.Tensor) for v in state.values()):
-        raise ValueError(f"{zip_path}: {POLICY_MEMBER!r} does not hold a state dict of tensors")
-    return dict(state)
+    with _archive(zip_path) as archive:
+        text, source = _config_text(archive, zip_path)
+    return _parse_config(text, source)[0]
 
 
 # ---------------------------------------------------------------------------- the network
-def _net_kwarg(algo: Mapping[str, Any], name: str, default: Any) -> Any:
-    policy_kwargs = algo.get("policy_kwargs") or {}
-    return policy_kwargs.get(name, algo.get(name, default))
-
-
-def _network_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
-    """The policy constructor's network kwargs for the config's learner, defaults filled in."""
-    algo = config.get("algo") or {}
-    kwargs: dict[str, Any] = {"net_arch": list(_net_kwarg(algo, "net_arch", _DEFAULT_NET_ARCH))}
-    if config["learner"] == "pcdqn":
-        kwargs["dueling"] = bool(_net_kwarg(algo, "dueling", True))
-        kwargs["dueling_net_arch"] = list(_net_kwarg(algo, "dueling_net_arch", None) or [])
-    elif config["learner"] == "qrdqn":
-        kwargs["n_quantiles"] = int(_net_kwarg(algo, "n_quantiles", _DEFAULT_N_QUANTILES))
-    return kwargs
-
-
 def _build_policy(learner: str, observation_space: spaces.Space, action_space: spaces.Discrete,
                   kwargs: dict[str, Any]) -> BasePolicy:
     lr_schedule: Callable[[float], float] = lambda _: 0.0  # noqa: E731 (no optimizer steps are taken)
@@ -191,12 +392,8 @@ def _learner_class(learner: str) -> Any:
 
 
 # ---------------------------------------------------------------------------- checks
-def _check_env(config: Mapping[str, Any], env: Any, zip_path: Path) -> None:
+def _check_env(task: MinefieldConfig, env: Any, zip_path: Path) -> None:
     """The env's spaces must be the ones the saved config's env knobs give."""
-    try:
-        task = MinefieldConfig.from_kwargs(**config["env"])
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{zip_path}: the saved config's env is not a valid minefield: {e}") from e
     obs_space, act_space = env.observation_space, env.action_space
     if not isinstance(obs_space, spaces.Box) or len(obs_space.shape) != 1:
         raise ValueError(f"{zip_path}: expected a flat Box observation space, the env has {obs_space}")
@@ -211,33 +408,105 @@ def _check_env(config: Mapping[str, Any], env: Any, zip_path: Path) -> None:
         )
 
 
-def _check_input_size(state: Mapping[str, th.Tensor], env: Any, zip_path: Path) -> None:
-    """The first layer of the saved weights must take the env's observation size."""
+def _check_input_size(state: Mapping[str, th.Tensor], task: MinefieldConfig, zip_path: Path) -> None:
+    """The first layer of the saved weights must take the observation size of the config's env."""
     first = next(((k, v) for k, v in state.items() if v.ndim == 2), None)
-    obs_dim = int(env.observation_space.shape[0])
-    if first is not None and first[1].shape[1] != obs_dim:
+    if first is not None and first[1].shape[1] != task.obs_dim:
         raise ValueError(
             f"{zip_path}: observation size mismatch: the saved weights take observations of size "
-            f"{first[1].shape[1]} (layer {first[0]!r}), the environment built from the config gives "
-            f"{obs_dim}; was the config changed (n_agents, id_encoding), or does the config belong to another run?"
+            f"{first[1].shape[1]} (layer {_show(first[0])}), the environment built from the config gives "
+            f"{task.obs_dim}; was the config changed (n_agents, id_encoding), or does the config belong to another run?"
         )
 
 
-def _load_weights(policy: BasePolicy, state: dict[str, th.Tensor], learner: str, kwargs: dict[str, Any],
-                  zip_path: Path) -> None:
+def _family(state: Mapping[str, th.Tensor]) -> tuple[str | None, str] | None:
+    """Which kind of network the saved weights are of, from their names: (learner, description), or None."""
+    for pattern, learner, family in _FAMILIES:
+        if all(re.match(pattern, k) for k in state):
+            return learner, family
+    return None
+
+
+def _check_capacity(saved: _SavedModel, zip_path: Path) -> None:
+    """Refuse, before building it, a configured network larger than the saved weights could fill.
+
+    The count is a lower bound of the network's weights (the layer chain from the observation to the
+    outputs); the saved numbers are counted by storage, so views cannot inflate them.
+    """
+    task, kwargs = saved.task, saved.network
+    widths = [task.obs_dim, *kwargs["net_arch"]]
+    if kwargs.get("dueling"):
+        widths += kwargs["dueling_net_arch"]
+    widths.append(task.n_actions * kwargs.get("n_quantiles", 1))
+    needed = sum(a * b for a, b in zip(widths, widths[1:]))
+    storages = {}
+    for v in saved.state.values():
+        storage = v.untyped_storage()
+        storages[(storage.data_ptr(), storage.nbytes())] = storage.nbytes() // max(1, v.element_size())
+    held, matrices = sum(storages.values()), sum(v.ndim == 2 for v in saved.state.values())
+    if needed > held or len(widths) - 1 > matrices:
+        raise _misfit(saved, zip_path, f"it has at least {needed} weights in {len(widths) - 1} layers, "
+                                       f"{POLICY_MEMBER!r} holds {held} numbers in {matrices} matrices")
+
+
+def _misfit(saved: _SavedModel, zip_path: Path, problem: str) -> ValueError:
+    """The error for weights that do not fit the configured network, with a hint at what they are."""
+    learner, task = saved.config["learner"], saved.task
+    family = _family(saved.state)
+    hint = f"; they look like the weights of {family[1]}" if family and family[0] != learner else ""
+    return ValueError(f"{zip_path}: the saved weights do not fit the {learner} network built from {saved.source} "
+                      f"({saved.network}, observations of size {task.obs_dim}, {task.n_actions} actions): "
+                      f"{problem}{hint}")
+
+
+def _load_weights(policy: BasePolicy, saved: _SavedModel, zip_path: Path) -> None:
+    state = saved.state
     expected = policy.state_dict()
     problems = [f"missing {k}" for k in expected if k not in state]
-    problems += [f"unexpected {k}" for k in state if k not in expected]
+    problems += [f"unexpected {_show(k)}" for k in state if k not in expected]
     problems += [f"{k}: saved {tuple(state[k].shape)}, built {tuple(v.shape)}"
                  for k, v in expected.items() if k in state and state[k].shape != v.shape]
-    fit = f"{zip_path}: the saved weights do not fit the {learner} network built from the config ({kwargs})"
+    problems += [f"{k}: saved {state[k].dtype}, built {v.dtype}" for k, v in expected.items()
+                 if k in state and (state[k].is_floating_point() != v.is_floating_point() or state[k].is_complex())]
     if problems:
-        more = f" (and {len(problems) - 5} more)" if len(problems) > 5 else ""
-        raise ValueError(f"{fit}: {'; '.join(problems[:5])}{more}")
+        more = f" (and {len(problems) - 4} more)" if len(problems) > 4 else ""
+        raise _misfit(saved, zip_path, _one_line("; ".join(problems[:4]), limit=400) + more)
     try:
         policy.load_state_dict(state)
     except RuntimeError as e:
-        raise ValueError(f"{fit}: {e}") from e
+        raise _misfit(saved, zip_path, _one_line(e)) from None
+
+
+def _check_n_worlds(n_worlds: Any, saved: _SavedModel) -> int:
+    if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
+        raise ValueError(f"n_worlds must be a positive integer, got {_show(n_worlds)}")
+    task, n_worlds = saved.task, int(n_worlds)
+    cells, slots = n_worlds * task.size * task.size, n_worlds * task.n_agents
+    if cells > MAX_CELLS or slots > MAX_SLOTS:
+        raise ConfigError(
+            f"{n_worlds} worlds of {task.size}x{task.size} cells and {task.n_agents} agents make {cells} cells and "
+            f"{slots} agents, more than an evaluation builds ({MAX_CELLS} cells, {MAX_SLOTS} agents); pass fewer "
+            "worlds (n_worlds), or is the config damaged?", saved.source, "env")
+    return n_worlds
+
+
+def _policy(saved: _SavedModel, env: Any, trust: bool, zip_path: Path) -> BasePolicy:
+    """The checked weights in the network the config describes; or, with ``trust``, the learner's own load."""
+    learner = saved.config["learner"]
+    _check_env(saved.task, env, zip_path)
+    _check_input_size(saved.state, saved.task, zip_path)
+    _check_capacity(saved, zip_path)
+    policy = _build_policy(learner, env.observation_space, env.action_space, saved.network)
+    _load_weights(policy, saved, zip_path)
+    if trust:
+        cls = _learner_class(learner)
+        try:
+            policy = cls.load(zip_path, env=env, device="cpu").policy
+        except Exception as e:  # the file passed every check above: report what SB3's loader says
+            raise ValueError(f"{zip_path}: {cls.__name__}.load (--trust) failed: {type(e).__name__}: "
+                             f"{_one_line(e)}") from None
+    policy.set_training_mode(False)
+    return policy
 
 
 # ---------------------------------------------------------------------------- public API
@@ -248,27 +517,17 @@ def load_policy(zip_path: str | os.PathLike[str], env: Any, trust: bool = False)
     :param env: the env it will act in (its spaces must be those of the saved config's env).
     :param trust: False (default): build the network from the YAML config and read only the tensors of
         ``policy.pth`` (``torch.load(weights_only=True)``); nothing in the zip is unpickled, so a
-        crafted zip cannot run code. True: load through the learner's own ``load`` (``PCDQN``,
-        ``stable_baselines3.DQN``, ``sb3_contrib.QRDQN``), which **unpickles the zip's ``data`` member
-        and can run arbitrary code**: only for zips from a trusted source.
+        crafted zip cannot run code. True: after the same checks, load through the learner's own
+        ``load`` (``PCDQN``, ``stable_baselines3.DQN``, ``sb3_contrib.QRDQN``), which **unpickles the
+        zip's ``data`` member and can run arbitrary code**: only for zips from a trusted source.
     :return: an SB3 policy; ``predict(obs, deterministic=True)`` gives one action per row of ``obs``.
-    :raises ValueError: not a zip or corrupted, not an SB3 model zip, no run config, weights that do
-        not fit the configured network, or an env whose spaces differ from the config's or the weights'.
+    :raises ValueError: not a zip or corrupted, not an SB3 model zip, no run config or a malformed one,
+        weights that do not fit the configured network, or an env whose spaces differ from the config's
+        or the weights'. Each message is one line naming the file.
+    :raises FileNotFoundError: there is no such file.
     """
     zip_path = Path(zip_path)
-    config = read_run_config(zip_path)
-    learner = config["learner"]
-    _check_env(config, env, zip_path)
-    state = _read_policy_state(zip_path)
-    _check_input_size(state, env, zip_path)
-    if trust:
-        policy = _learner_class(learner).load(zip_path, env=env, device="cpu").policy
-    else:
-        kwargs = _network_kwargs(config)
-        policy = _build_policy(learner, env.observation_space, env.action_space, kwargs)
-        _load_weights(policy, state, learner, kwargs, zip_path)
-    policy.set_training_mode(False)
-    return policy
+    return _policy(_read_saved(zip_path), env, trust, zip_path)
 
 
 def evaluate(zip_path: str | os.PathLike[str], trials: int, seed: int | None,
@@ -276,27 +535,33 @@ def evaluate(zip_path: str | os.PathLike[str], trials: int, seed: int | None,
              trust: bool = False, n_worlds: int | None = None) -> dict[str, Any]:
     """Greedy trials of a saved model on the env its config describes.
 
-    :param zip_path: the model zip (see the module docstring for its config).
+    :param zip_path: the model zip (see the module docstring for its config and how it is read).
     :param trials: trials to run (world-episodes, over all worlds).
     :param seed: keys the worlds; one seed replays the same trials.
-    :param csv_path: if given, one row per trial (``TRIAL_COLUMNS``, the runner's ``trials.csv``
-        layout, ``team_return`` to 6 decimals), written atomically.
+    :param csv_path: if given, one row per trial (the runner's ``trials.csv`` layout, ``team_return``
+        to 6 decimals), written atomically.
     :param gif_path: if given, an animated GIF of world 0 over its first (up to 3) trials: the field,
         the pheromone level, agents and their paths, 4 frames a second.
     :param trust: see :func:`load_policy`; True unpickles the zip and can run arbitrary code.
     :param n_worlds: worlds stepped together (default: the config's ``train.n_worlds``, else 1).
     :return: ``{"rates": {outcome: share of agents}, "records": [trial record, ...]}``.
+    :raises ValueError: as :func:`load_policy`.
+    :raises FileNotFoundError: there is no such file.
     """
-    config = read_run_config(zip_path)
-    n_worlds = n_worlds or (config.get("train") or {}).get("n_worlds") or 1
-    env = make_minefield_vec_env(n_worlds=int(n_worlds), seed=seed, **config["env"])
-    policy = load_policy(zip_path, env, trust=trust)
+    zip_path = Path(zip_path)
+    saved = _read_saved(zip_path)
+    n_worlds = _check_n_worlds(n_worlds or (saved.config.get("train") or {}).get("n_worlds") or 1, saved)
+    try:
+        env = make_minefield_vec_env(n_worlds=n_worlds, seed=seed, **saved.config["env"])
+    except ValueError as e:  # a field too crowded to lay out
+        raise ConfigError(_one_line(e), saved.source, "env") from None
+    policy = _policy(saved, env, trust, zip_path)
     records = run_trials(policy, env, trials, seed=seed)
     if csv_path is not None:
         Path(csv_path).parent.mkdir(parents=True, exist_ok=True)
         write_atomic(Path(csv_path), trials_csv(records))
     if gif_path is not None:
-        _write_gif(policy, config, seed, min(trials, _GIF_TRIALS), Path(gif_path))
+        _write_gif(policy, saved.config, seed, min(trials, _GIF_TRIALS), Path(gif_path))
     return {"rates": outcome_rates(records), "records": records}
 
 
