@@ -1,4 +1,4 @@
-"""Evaluation of saved models: safe loading from weights + YAML config, reproducible trials, CSV and GIF."""
+"""Evaluation of saved models: safe loading from weights + YAML config, hostile files, reproducible trials, CSV, GIF."""
 
 from __future__ import annotations
 
@@ -479,6 +479,8 @@ HOSTILE: dict[str, tuple[Build, str]] = {
     "sb3_dqn": (other_package("DQN"), r"no run config found"),
     "sb3_contrib_qrdqn": (other_package("QRDQN"), r"no run config found"),
     "pcdqn_plain_save": (other_package("PCDQN"), r"no run config found"),
+    "config_beside_too_large": (other_package("PCDQN", {"name": "x" * (300 << 10)}),
+                                r"config\.yaml: more than the 256 KiB a run config may take"),
     "ppo_with_a_pcdqn_config_beside": (other_package("PPO", run_config("pcdqn", {})),
                                        r"do not fit the pcdqn network.*actor-critic policy \(PPO, A2C\)"),
     "qrdqn_weights_pcdqn_config": (other_weights("qrdqn", "pcdqn"),
@@ -533,8 +535,8 @@ HOSTILE: dict[str, tuple[Build, str]] = {
                                  r"train\.epochs: unknown key; known: trials, interval, n_worlds"),
     "config_train_n_worlds_zero": (model_with(pcdqn_config(train__n_worlds=0)),
                                    r"train\.n_worlds: must be an integer >= 1, got 0"),
-    "config_declares_2_mib": (patched(CONFIG_MEMBER, 24, "<L", 2 << 20),
-                              r"'sb3_pcdqn.yaml' holds 2097152 bytes uncompressed, more than the 1 MiB this reader"),
+    "config_declares_1_mib": (patched(CONFIG_MEMBER, 24, "<L", 1 << 20),
+                              r"'sb3_pcdqn.yaml' holds 1048576 bytes uncompressed, more than the 256 KiB this reader"),
     # the weights
     "weights_other_n_agents": (model_with(pcdqn_config(env__n_agents=3)),
                                r"observation size mismatch: .* size 32 .* gives 33"),
@@ -560,7 +562,7 @@ HOSTILE: dict[str, tuple[Build, str]] = {
                               r"'policy.pth' is not a plain tensor file: torch.load\(weights_only=True\) refused it "
                               r"\(Unsupported global: .*\); it holds Python objects .*\(--trust\) refuses it too$"),
     "policy_plain_pickle": (model_with(policy=lambda t: pickle.dumps({"w": _Touch()})),
-                            r"'policy.pth' is not a plain tensor file"),
+                            r"'policy.pth' is not a PyTorch file, or a damaged one \(Unsupported operand"),
     "policy_declares_2_gib": (patched("policy.pth", 24, "<L", 2 << 30),
                               r"'policy.pth' holds 2147483648 bytes uncompressed, more than the 1 GiB this reader"),
     "policy_declares_less_than_it_holds": (lying_size, r"'policy.pth' is damaged or unreadable \(BadZipFile: Bad CRC"),

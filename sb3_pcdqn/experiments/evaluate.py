@@ -22,7 +22,7 @@ A zip without that member takes its config from ``config.yaml`` beside it (the r
 policy class, ...) as cloudpickle, and unpickling runs whatever code the file's author put there.
 Without ``trust`` exactly two members are read, and nothing is unpickled:
 
-- ``sb3_pcdqn.yaml`` (or ``config.yaml`` beside the zip), at most 1 MiB, by ``yaml.safe_load``;
+- ``sb3_pcdqn.yaml`` (or ``config.yaml`` beside the zip), at most 256 KiB, by ``yaml.safe_load``;
 - ``policy.pth``, at most 1 GiB, by ``torch.load(..., weights_only=True)``, which accepts only
   tensors and plain containers.
 
@@ -70,8 +70,9 @@ FALLBACK_CONFIG = "config.yaml"
 """The run folder's config, read when the zip has no ``CONFIG_MEMBER`` (``sb3_pcdqn.yaml``)."""
 POLICY_MEMBER = "policy.pth"
 """The zip member holding the policy's state dict (online and target networks)."""
-MAX_CONFIG_BYTES = 1 << 20
-"""Largest config read (1 MiB; a run config is about 1 KiB)."""
+MAX_CONFIG_BYTES = 1 << 18
+"""Largest config read (256 KiB; a run config takes about 1 KiB, and the safe YAML parser, pure Python,
+may take seconds on a crafted text of this size)."""
 MAX_POLICY_BYTES = 1 << 30
 """Largest ``policy.pth`` read (1 GiB; a [256] network for 64 agents takes about 200 KiB)."""
 MAX_CELLS = 1 << 24
@@ -112,8 +113,17 @@ def _show(value: Any) -> str:
     return _one_line(_REPR.repr(value), limit=120)
 
 
+def _name(key: Any) -> str:
+    """A key read from a file, for a message: as it is if a short string, else its short repr."""
+    return key if isinstance(key, str) and key.isprintable() and len(key) <= 60 else _show(key)
+
+
 def _size(n: int) -> str:
-    return f"{n >> 30} GiB" if n >= 1 << 30 else f"{n >> 20} MiB" if n >= 1 << 20 else f"{n} bytes"
+    """A limit in words: ``1 GiB``, ``256 KiB`` (limits are powers of two)."""
+    for unit, shift in (("GiB", 30), ("MiB", 20), ("KiB", 10)):
+        if n >= 1 << shift:
+            return f"{n >> shift} {unit}"
+    return f"{n} bytes"
 
 
 @dataclass(frozen=True)
@@ -245,7 +255,7 @@ def _section(value: Any, source: str, name: str) -> dict[Any, Any]:
 def _check_value(schema: tuple[Callable[[Any], Any], str] | None, key: Any, value: Any, source: str, section: str,
                  known: list[str]) -> Any:
     """``value`` through a config schema check (see :mod:`sb3_pcdqn.experiments.config`); None: unknown key."""
-    where = f"{section}.{_show(key) if not isinstance(key, str) else key}"
+    where = f"{section}.{_name(key)}"
     if schema is None:
         raise ConfigError(f"unknown key; known: {', '.join(known)}", source, where)
     check, text = schema
@@ -262,7 +272,7 @@ def _task(env: Any, source: str) -> MinefieldConfig:
         if not isinstance(key, str):
             raise ConfigError(f"knob names are strings, got {_show(key)}", source, "env")
         if not isinstance(value, (str, int, float)) or len(str(value)) > 100:  # no lists, maps, or long texts
-            raise ConfigError(f"not a minefield knob value: {_show(value)}", source, f"env.{key}")
+            raise ConfigError(f"not a minefield knob value: {_show(value)}", source, f"env.{_name(key)}")
     try:
         return MinefieldConfig.from_kwargs(**env)
     except (TypeError, ValueError) as e:
@@ -309,19 +319,21 @@ def _load_state(raw: bytes, zip_path: Path) -> dict[str, th.Tensor]:
             warnings.simplefilter("ignore")
             state = th.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
-        if "Weights only load failed" not in str(e):
-            raise ValueError(f"{where} is not a PyTorch file, or a damaged one ({_one_line(e)})") from None
         found = re.search(r"WeightsUnpickler error:\s*(.+?)(?:\.\s|\n\n|$)", str(e), flags=re.S)
+        detail = _one_line(found.group(1) if found else e, limit=160)
+        if not re.match(r"Unsupported global|Trying to call reduce", detail):  # not a pickle, or a broken one
+            raise ValueError(f"{where} is not a PyTorch file, or a damaged one ({detail})") from None
         raise ValueError(
-            f"{where} is not a plain tensor file: torch.load(weights_only=True) refused it "
-            f"({_one_line(found.group(1) if found else e, limit=160)}); it holds Python objects other than "
-            "tensors, or is damaged: nothing in it is unpickled here, and SB3's own loader (--trust) refuses it too"
+            f"{where} is not a plain tensor file: torch.load(weights_only=True) refused it ({detail}); it holds "
+            "Python objects other than tensors, or is damaged: nothing in it is unpickled here, and SB3's own "
+            "loader (--trust) refuses it too"
         ) from None
     except Exception as e:  # RuntimeError, EOFError, KeyError, ... on a damaged or foreign file
         raise ValueError(f"{where} is not a PyTorch file, or a damaged one ({type(e).__name__}: "
                          f"{_one_line(e)})") from None
     if not isinstance(state, Mapping) or not state:
-        raise ValueError(f"{where} does not hold a state dict of tensors (it holds {type(state).__name__})")
+        held = "an empty mapping" if isinstance(state, Mapping) else type(state).__name__
+        raise ValueError(f"{where} does not hold a state dict of tensors (it holds {held})")
     for key, value in state.items():
         if not isinstance(key, str) or not isinstance(value, th.Tensor) or value.layout != th.strided:
             raise ValueError(f"{where} does not hold a state dict of dense tensors ({_show(key)}: "
@@ -330,6 +342,7 @@ def _load_state(raw: bytes, zip_path: Path) -> dict[str, th.Tensor]:
 
 
 def _read_saved(zip_path: Path) -> _SavedModel:
+    """Read and check the zip, in this order: the file, the zip, a policy member, the config, the weights."""
     with _archive(zip_path) as archive:
         names = archive.namelist()
         if POLICY_MEMBER not in names:
