@@ -78,6 +78,15 @@ BAD_KNOBS: list[tuple[str, dict[str, Any], str, str]] = [
     ("pheromone-int", dict(pheromone=1), r"\bpheromone\b", r"true|false|bool"),
     ("evaporation-str", dict(evaporation="0.5"), r"\bevaporation\b", r"\(0, ?1\]"),
     ("sigma-nan", dict(sigma=float("nan")), r"\bsigma\b", r"\[0, ?1\]"),
+    # found by tests/test_fuzz.py: an int beyond every float was an OverflowError
+    ("sigma-huge-int", dict(sigma=10**400), r"\bsigma\b", r"\[0, ?1\]"),
+    ("potential_gamma-huge-int", dict(potential_gamma=-(10**400)), r"\bpotential_gamma\b", r"\[0, ?1\]"),
+    # ... and sizes whose world could never be built (memory): upper bounds
+    ("size-huge", dict(size=100_000), r"\bsize\b", r"\[2, 256\]"),
+    ("sense_range-huge", dict(sense_range=100_000), r"\bsense_range\b", r"\[1, 256\]"),
+    ("n_agents-huge", dict(size=64, n_agents=2000, n_targets=2000, n_mines=0), r"\bn_agents\b", r"\[1, 1024\]"),
+    # ... and a choice knob given an array (it compared equal element-wise, and was taken)
+    ("actions-array", dict(actions=np.array(["compass8"])), r"\bactions\b", r"compass8.*turn5"),
 ]
 
 # a field on which start-to-target distance 3 can (almost) never be met: on 4x4 the target must sit
@@ -117,15 +126,76 @@ def test_crowded_field_min_start_distance_raises_for_core() -> None:
         MinefieldCore(config, n_worlds=1, seed=0)
 
 
-@pytest.mark.parametrize("n_worlds", [0, -1, 1.5, True])
+@pytest.mark.parametrize("n_worlds", [0, -1, 1.5, True, 10**9, 10**400])
 def test_bad_n_worlds_raises(n_worlds: Any) -> None:
     with pytest.raises(ValueError, match=r"\bn_worlds\b"):
         sb3_pcdqn.make_minefield_vec_env(n_worlds=n_worlds, seed=0)
 
 
+@pytest.mark.parametrize("seed", [-1, 1.5, True, 2**63, 2**70])
+def test_bad_seed_raises(seed: Any) -> None:
+    # found by tests/test_fuzz.py: a seed of 64 bits or more was an OverflowError
+    with pytest.raises(ValueError, match=r"^seed must be an integer in \[0, 2\*\*63 - 1\] or None"):
+        sb3_pcdqn.make_minefield_vec_env(seed=seed)
+
+
+@pytest.mark.parametrize("entry", list(ENTRY_POINTS), ids=list(ENTRY_POINTS))
+@pytest.mark.parametrize("knobs", [dict(actions="x" * 5000), dict(sigma="a\nb" * 1000), dict(size=10**5000),
+                                   dict(pheromone=[[[[[1]]]]] * 100), dict(colour_of_the_field_knob="x" * 5000)],
+                         ids=["long-string", "lines", "long-int", "nested", "long-unknown-name"])
+def test_bad_knob_message_is_one_short_line(entry: str, knobs: dict) -> None:
+    # found by tests/test_fuzz.py: the messages repeated the whole value
+    with pytest.raises(ValueError) as info:
+        ENTRY_POINTS[entry](**knobs)
+    text = str(info.value)
+    assert len(text.splitlines()) == 1 and len(text) < 400, text
+
+
 def test_n_worlds_is_not_a_parallel_env_knob() -> None:
     with pytest.raises(ValueError, match=r"\bn_worlds\b"):
         MinefieldParallelEnv(n_worlds=2)
+
+
+def test_near_counts_match_the_whole_field_count() -> None:
+    """The crowded-field placement counts the cells too near a target in closed form (no size^2 arrays)."""
+    for size in range(2, 10):
+        cells = np.arange(size * size)
+        for distance in range(size):
+            core = MinefieldCore.__new__(MinefieldCore)
+            core.S, core.config = size, MinefieldConfig.from_kwargs(size=size, n_agents=1, n_mines=0,
+                                                                     min_start_distance=distance)
+            cheb = np.maximum(np.abs(cells[None] % size - cells[:, None] % size),
+                              np.abs(cells[None] // size - cells[:, None] // size))
+            assert (core._near_count(cells) == (cheb < distance).sum(axis=1)).all(), (size, distance)
+
+
+# found by tests/test_fuzz.py: greedy one-by-one starts could fill every cell far enough from a pending
+# agent's target, and the placement gave up with a RuntimeError (here 39 of 200 seeds within 6 trials)
+GREEDY_DEAD_END = dict(size=5, n_agents=6, n_targets=2, n_mines=0, min_start_distance=3, max_steps=1)
+
+
+def test_crowded_starts_that_reach_a_dead_end_start_over(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.undo()  # placement is allowed here
+    config = MinefieldConfig.from_kwargs(**GREEDY_DEAD_END)
+    for seed in range(40):
+        core = MinefieldCore(config, n_worlds=2, seed=seed)
+        core.reset(seed)
+        for _ in range(6):
+            for w in range(2):
+                starts = list(zip(core.x[w].tolist(), core.y[w].tolist()))
+                targets = list(zip(core.target_x[w].tolist(), core.target_y[w].tolist()))
+                assert len(set(starts + targets)) == len(starts) + len(targets)
+                for i, (x, y) in enumerate(starts):
+                    tx, ty = targets[i % config.n_targets]
+                    assert max(abs(x - tx), abs(y - ty)) >= config.min_start_distance
+            core.next_trial(np.arange(2))
+
+
+def test_a_crowded_large_team_is_placed_quickly(monkeypatch: pytest.MonkeyPatch) -> None:
+    # found by tests/test_fuzz.py: counting the room of every target over every cell took 42 s and 10 GB here
+    monkeypatch.undo()
+    env = sb3_pcdqn.make_minefield_vec_env(n_worlds=1, seed=0, size=64, n_agents=200, n_targets=200, n_mines=0)
+    assert env.reset().shape[0] == 200
 
 
 VALID_EDGES: list[tuple[str, dict[str, Any]]] = [

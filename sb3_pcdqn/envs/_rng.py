@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sb3_pcdqn.envs.config import short_repr
+
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -59,6 +61,6 @@ def seed_to_int(seed: int | None) -> int:
     """A non-negative 63-bit seed; None draws fresh entropy from the OS."""
     if seed is None:
         return int(np.random.SeedSequence().generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 1 << 63:
+        raise ValueError(f"seed must be an integer in [0, 2**63 - 1] or None, got {short_repr(seed)}")
     return int(seed)

@@ -14,10 +14,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import reprlib
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 ACTION_SETS = ("compass8", "turn5")
+# upper bounds that keep one world's arrays (the padded grid, the layout generator's draws over all
+# size x size cells, the start placement of crowded fields) within memory; larger values are typos
+MAX_SIZE = 256
+MAX_AGENTS = 1024
+MAX_SENSE_RANGE = 256
+MAX_WORLD_CELLS = 1 << 26  # cells of all worlds' padded grids together (n_worlds x (size + 2 sense_range)^2)
 ID_ENCODINGS = ("onehot", "scalar")
 DEPOSIT_MODES = ("arrival", "trail")
 ATTRACTOR_RULES = ("argmax", "proportional")
@@ -28,12 +37,12 @@ ATTRACTOR_REWARDS = ("paper", "potential")
 class MinefieldConfig:
     """All knobs of one minefield task (world + reward + pheromone medium).
 
-    :param size: side of the square field; cells (x, y) with 0 <= x, y < size.
-    :param n_agents: agents per world.
+    :param size: side of the square field; cells (x, y) with 0 <= x, y < size; 2 to 256.
+    :param n_agents: agents per world, 1 to 1024.
     :param n_mines: mines per world.
     :param n_targets: targets per world; agent i heads for target ``i % n_targets``.
     :param max_steps: a trial ends after this many steps (the survivors time out).
-    :param sense_range: sonar ray length and radius of the attractor candidates, in cells.
+    :param sense_range: sonar ray length and radius of the attractor candidates, in cells; 1 to 256.
     :param actions: ``"compass8"`` (8 absolute moves N, NE, ..., NW) or ``"turn5"``
         (turn -90/-45/0/+45/+90 degrees, then move one cell).
     :param min_start_distance: least Chebyshev distance from a start to its agent's target.
@@ -97,7 +106,8 @@ class MinefieldConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(kwargs) - known)
         if unknown:
-            raise ValueError(f"unknown minefield knob(s) {unknown}; known knobs: {sorted(known)}")
+            raise ValueError(f"unknown minefield knob(s) {', '.join(map(short_repr, unknown))}; "
+                             f"known knobs: {', '.join(sorted(known))}")
         config = cls(**kwargs)
         config.validate()
         return config
@@ -122,12 +132,12 @@ class MinefieldConfig:
     # ---------------------------------------------------------------- validation
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first knob outside its allowed range."""
-        _int_at_least("size", self.size, 2)
-        _int_at_least("n_agents", self.n_agents, 1)
+        _int_in("size", self.size, 2, MAX_SIZE, f"[2, {MAX_SIZE}]")
+        _int_in("n_agents", self.n_agents, 1, MAX_AGENTS, f"[1, {MAX_AGENTS}]")
         _int_at_least("n_mines", self.n_mines, 0)
         _int_in("n_targets", self.n_targets, 1, self.n_agents, "1..n_agents")
         _int_at_least("max_steps", self.max_steps, 1)
-        _int_at_least("sense_range", self.sense_range, 1)
+        _int_in("sense_range", self.sense_range, 1, MAX_SENSE_RANGE, f"[1, {MAX_SENSE_RANGE}]")
         _choice("actions", self.actions, ACTION_SETS)
         _int_in("min_start_distance", self.min_start_distance, 0, self.size - 1, "0..size-1")
         _choice("id_encoding", self.id_encoding, ID_ENCODINGS)
@@ -149,7 +159,7 @@ class MinefieldConfig:
         _real_in("lambda_", self.lambda_, 0.0, 1.0, "[0, 1]")
         _real_in("beta", self.beta, 0.0, 1.0, "[0, 1]")
         if not isinstance(self.pheromone, bool):
-            raise ValueError(f"pheromone must be true or false, got {self.pheromone!r}")
+            raise ValueError(f"pheromone must be true or false, got {short_repr(self.pheromone)}")
         _choice("deposit", self.deposit, DEPOSIT_MODES)
         _real_in("evaporation", self.evaporation, 0.0, 1.0, "(0, 1]", open_low=True)
         _real_in("diffusion", self.diffusion, 0.0, 1.0, "[0, 1]")
@@ -164,24 +174,60 @@ class MinefieldConfig:
         _real_in("potential_gamma", self.potential_gamma, 0.0, 1.0, "[0, 1]")
 
 
+def check_n_worlds(n_worlds: Any, config: MinefieldConfig) -> int:
+    """``n_worlds`` as an int, or a ``ValueError``: an integer >= 1 whose padded grids fit in memory."""
+    if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
+        raise ValueError(f"n_worlds must be an integer >= 1, got {short_repr(n_worlds)}")
+    side = config.size + 2 * config.sense_range
+    if int(n_worlds) * side * side > MAX_WORLD_CELLS:
+        raise ValueError(f"n_worlds must be at most {MAX_WORLD_CELLS // (side * side)} for a {config.size}x"
+                         f"{config.size} field with sense_range {config.sense_range} (at most {MAX_WORLD_CELLS} "
+                         f"padded cells in all worlds), got {short_repr(n_worlds)}")
+    return int(n_worlds)
+
+
+def short_repr(value: Any, limit: int = 60) -> str:
+    """A short one-line repr of ``value`` for error messages (long or nested values are cut)."""
+    try:
+        text = _SHORT.repr(value)
+    except Exception:  # an int too long for repr, or an object whose repr fails
+        text = f"<an integer of {value.bit_length()} bits>" if isinstance(value, int) else f"<{type(value).__name__}>"
+    text = " ".join(text.splitlines())  # reprs of custom objects may span lines
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _repr_settings() -> reprlib.Repr:
+    short = reprlib.Repr()
+    short.maxlevel, short.maxdict, short.maxlist, short.maxtuple, short.maxset = 2, 4, 6, 6, 6
+    short.maxstring, short.maxlong, short.maxother = 40, 40, 40
+    return short
+
+
+_SHORT = _repr_settings()
+
+
 def _int_at_least(name: str, value: Any, low: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        raise ValueError(f"{name} must be an integer >= {low}, got {short_repr(value)}")
 
 
 def _int_in(name: str, value: Any, low: int, high: int, text: str) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ValueError(f"{name} must be an integer in {text} (here {low}..{high}), got {value!r}")
+        here = "" if text == f"[{low}, {high}]" else f" (here {low}..{high})"
+        raise ValueError(f"{name} must be an integer in {text}{here}, got {short_repr(value)}")
 
 
 def _real_in(name: str, value: Any, low: float, high: float, text: str, open_low: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    try:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    except OverflowError:  # an int beyond every float
+        ok = False
     if ok:
         ok = (value > low if open_low else value >= low) and value <= high
     if not ok:
-        raise ValueError(f"{name} must be a number in {text}, got {value!r}")
+        raise ValueError(f"{name} must be a number in {text}, got {short_repr(value)}")
 
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {short_repr(value)}")

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sb3_pcdqn.envs import _rng
-from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds
 
 DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
 DY = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
@@ -49,6 +49,7 @@ OUTCOMES = ("arrived", "hit_mine", "collision", "timeout")  # codes 1..4
 _WALL, _AGENT = np.uint8(1), np.uint8(2)
 _MAX_PLACEMENT_ATTEMPTS = 1000
 _MIN_ACCEPT_RATE = 0.05
+_STUCK_CHECK_ROUNDS = 16  # one-by-one start placement looks for layouts it cannot finish this often
 _MINE_STREAM = 1 << 20  # attempt counter reserved for the mine draw
 
 
@@ -83,10 +84,8 @@ class MinefieldCore:
 
     def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | None = None) -> None:
         config.validate()
-        if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
-            raise ValueError(f"n_worlds must be an integer >= 1, got {n_worlds!r}")
         self.config = config
-        self.n_worlds = K = int(n_worlds)
+        self.n_worlds = K = check_n_worlds(n_worlds, config)
         N, T, M, S, R = config.n_agents, config.n_targets, config.n_mines, config.size, config.sense_range
         self.N, self.T, self.M, self.S, self.R = N, T, M, S, R
         self.P = P = S + 2 * R
@@ -151,11 +150,9 @@ class MinefieldCore:
         self._one_by_one = rate < _MIN_ACCEPT_RATE
         if self._one_by_one:
             targets, fits = self._draw_targets(probe)
-            cells = np.arange(self.S * self.S)
             own = targets[:, self.agent_target[0]]
-            cheb = np.maximum(np.abs(cells[None] % self.S - own[:, None] % self.S),
-                              np.abs(cells[None] // self.S - own[:, None] // self.S))
-            far = (cheb >= self.config.min_start_distance)[fits].mean() if fits.any() else 0.0
+            cells = self.S * self.S
+            far = (cells - self._near_count(own)[fits]).sum() / (fits.sum() * cells) if fits.any() else 0.0
             single = float(far) - (self.N + self.T) / (self.S * self.S)
             if fits.mean() < _MIN_ACCEPT_RATE or single < _MIN_ACCEPT_RATE:
                 c = self.config
@@ -174,25 +171,43 @@ class MinefieldCore:
         target at least as many free cells at min_start_distance as agents head for it."""
         S, T = self.S, self.T
         targets = np.argpartition(_rng.hash_seq(keys, S * S), T - 1, axis=1)[:, :T]
-        cells = np.arange(S * S)
-        cheb = np.maximum(np.abs(cells[None, None] % S - targets[:, :, None] % S),
-                          np.abs(cells[None, None] // S - targets[:, :, None] // S))  # (B, T, S*S)
-        room = (cheb >= self.config.min_start_distance).sum(axis=2) - T  # targets may fall in the ring
+        room = S * S - self._near_count(targets) - T  # targets may fall in the ring
         need = np.bincount(self.agent_target, minlength=T)
-        return targets, (room >= need[None, :]).all(axis=1)
+        return targets, np.asarray((room >= need[None, :]).all(axis=1))
+
+    def _near_count(self, cells: np.ndarray) -> np.ndarray:
+        """For each flat cell of ``cells`` (any shape), how many cells are nearer to it than
+        min_start_distance (Chebyshev): a square around it, cut by the field's edge."""
+        S, d = self.S, self.config.min_start_distance
+        x, y = cells % S, cells // S
+        wide = np.minimum(x + d - 1, S - 1) - np.maximum(x - d + 1, 0) + 1
+        high = np.minimum(y + d - 1, S - 1) - np.maximum(y - d + 1, 0) + 1
+        return np.maximum(wide, 0) * np.maximum(high, 0)
 
     def _draw_starts_one_by_one(self, keys: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """(B, N) starts for crowded fields: every start that is too near its target or clashes with a
-        target or another start is redrawn on its own (the lowest agent index keeps a contested cell)."""
+        target or another start is redrawn on its own (the lowest agent index keeps a contested cell).
+
+        The draws are greedy, so the starts already placed can take every cell left at the distance of
+        a pending agent's target; such a layout (checked every few rounds) starts over with fresh draws.
+        """
         B, N, S = keys.size, self.N, self.S
         own = targets[:, self.agent_target]
         starts = np.full((B, N), -1, dtype=np.int64)
         pending = np.ones((B, N), dtype=bool)
         lower = np.tri(N, k=-1, dtype=bool)[None]  # lower[0, i, j]: j < i
+        draw_keys = np.asarray(keys, dtype=np.uint64).copy()
+        since = np.zeros((B, 1), dtype=np.int64)  # the round each layout (re)started at
         for r in range(_MAX_PLACEMENT_ATTEMPTS * 10):
             if not pending.any():
                 return starts
-            cand = (_rng.hash_counter(keys[:, None], r * N + np.arange(N)[None, :] + 1) >> np.uint64(1))
+            if r % _STUCK_CHECK_ROUNDS == _STUCK_CHECK_ROUNDS - 1:
+                stuck = self._stuck(pending, starts, targets, own)
+                if stuck.size:
+                    starts[stuck], pending[stuck], since[stuck] = -1, True, r
+                    draw_keys[stuck] = _rng.hash_keys(draw_keys[stuck], r)
+            counter = (r - since) * N + np.arange(N)[None, :] + 1
+            cand = (_rng.hash_counter(draw_keys[:, None], counter) >> np.uint64(1))
             cand = (cand % np.uint64(S * S)).astype(np.int64)
             far = np.maximum(np.abs(cand % S - own % S), np.abs(cand // S - own // S)) >= self.config.min_start_distance
             taken = (cand[:, :, None] == targets[:, None, :]).any(axis=2)
@@ -203,6 +218,20 @@ class MinefieldCore:
             starts[ok] = cand[ok]
             pending &= ~ok
         raise RuntimeError("one-by-one start placement did not finish")  # pragma: no cover
+
+    def _stuck(self, pending: np.ndarray, starts: np.ndarray, targets: np.ndarray, own: np.ndarray) -> np.ndarray:
+        """Rows of the layouts in which some pending agent has no free cell left at its distance."""
+        rows = np.flatnonzero(pending.any(axis=1))
+        S, d = self.S, self.config.min_start_distance
+        o = own[rows]
+
+        def far_count(cells: np.ndarray) -> np.ndarray:  # (b, N): of ``cells`` (b, M; -1 = none), those far from o
+            cheb = np.maximum(np.abs(cells[:, None, :] % S - o[:, :, None] % S),
+                              np.abs(cells[:, None, :] // S - o[:, :, None] // S))
+            return ((cheb >= d) & (cells >= 0)[:, None, :]).sum(axis=2)
+
+        free = S * S - self._near_count(o) - far_count(targets[rows]) - far_count(starts[rows])
+        return rows[(pending[rows] & (free <= 0)).any(axis=1)]
 
     def _draw_agents(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One attempt per key at starts (B, N) and targets (B, T) as flat cells, and whether it is valid.

@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
 from sb3_pcdqn.envs.core import OUTCOMES, TIMEOUT
 from sb3_pcdqn.envs.render import render_world
 from sb3_pcdqn.envs.sim import MinefieldSim
@@ -34,7 +34,7 @@ class MinefieldParallelEnv(ParallelEnv):
 
     def __init__(self, render_mode: str | None = None, seed: int | None = None, **knobs: Any) -> None:
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {short_repr(render_mode)}")
         self.config = MinefieldConfig.from_kwargs(**knobs)
         self.render_mode = render_mode
         self.sim = MinefieldSim(self.config, 1, seed)

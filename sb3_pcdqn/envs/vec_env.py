@@ -39,7 +39,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
 from sb3_pcdqn.envs.core import ARRIVED, OUTCOMES, TIMEOUT
 from sb3_pcdqn.envs.sim import MinefieldSim
 
@@ -56,7 +56,7 @@ class MinefieldVecEnv(VecEnv):
     def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | None = None,
                  render_mode: str | None = None) -> None:
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {short_repr(render_mode)}")
         self.config = config
         self.sim = MinefieldSim(config, n_worlds, seed)
         self.n_worlds, self.n_agents = self.sim.n_worlds, config.n_agents
