@@ -25,10 +25,18 @@ Rules
       ``sb3_dqn``) are left out of that variant's runs; in a variant or a grid axis they are errors.
     - A float field also takes a string that reads as a float, since YAML 1.1 reads ``5e-4`` (no
       dot) as a string; nothing else is coerced.
+    - Sizes that are allocated when a run is built have upper bounds (``buffer_size`` 10**8,
+      ``batch_size`` 65536, ``n_steps`` and ``n_quantiles`` 1000, at most 64 layers of at most 4096
+      units, the env's own bounds, ``n_worlds`` by the cells of all worlds); seeds are below 2**32;
+      grid and variant names have at most 64 characters and run ids at most 200 (they name folders).
+    - Refused before anything is loaded: a file that is not a regular file or is larger than 1 MiB,
+      nesting deeper than 32 levels, aliases that expand to more than 100000 values, keys that are
+      lists or mappings, and tags that would construct Python objects (``!!python/...``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import re
@@ -40,7 +48,7 @@ from typing import Any
 
 import yaml
 
-from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds, short_repr
 
 LEARNERS = ("pcdqn", "sb3_dqn", "qrdqn")
 TOP_KEYS = ("name", "include", "env", "algo", "train", "variants", "grid")
@@ -48,16 +56,34 @@ FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may
 VARIANT_KEYS = ("learner", "env", "algo")
 ENV_KNOBS = tuple(f.name for f in dataclasses.fields(MinefieldConfig))
 DEFAULT_NET_ARCH = [256]
+# upper bounds of sizes the learners allocate when they are built (larger values are typos)
+MAX_LAYERS, MAX_WIDTH = 64, 4096  # net_arch, dueling_net_arch
+MAX_SEED = 2**32 - 1  # numpy's and SB3's seeding take at most 32 bits
+MAX_NAME = 64  # characters of a grid or variant name
+MAX_RUN_ID = 200  # characters of a run id (a folder name; file systems allow 255 bytes)
+MAX_FILE_BYTES = 1 << 20  # a config file larger than this is not one
+MAX_DEPTH = 32  # nesting levels of a config document
+MAX_VALUES = 100_000  # nodes of a document with its aliases expanded
+_NAME = re.compile(r"[A-Za-z0-9._-]+")
 
 
 class ConfigError(ValueError):
     """A bad config: ``FILE:LINE: KEY: message`` (parts that are unknown are left out)."""
 
     def __init__(self, message: str, source: str | None = None, key: str | None = None, line: int | None = None):
+        message = _one_line(message)
+        if source is not None and not source.isprintable():  # a file name with control characters
+            source = repr(source)
+        if source is not None and len(source) > 120:
+            source = f"{source[:60]}...{source[-57:]}"
         self.source, self.key, self.line, self.reason = source, key, line, message
         where = f"{source}:{line}" if source and line else (source or "")
         parts = [p for p in (where, key) if p]
-        super().__init__(": ".join([*parts, message]))
+        super().__init__(_one_line(": ".join([*parts, message])))
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).splitlines())
 
 
 # --------------------------------------------------------------------------- value checks
@@ -68,10 +94,13 @@ def _is_int(v: Any) -> bool:
 def _as_float(v: Any) -> float | None:
     if isinstance(v, bool):
         return None
-    if isinstance(v, (int, float)):
-        return float(v)
-    if isinstance(v, str) and re.fullmatch(r"\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*", v):
-        return float(v)
+    try:
+        if isinstance(v, (int, float)):
+            return float(v)
+        if isinstance(v, str) and re.fullmatch(r"\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*", v):
+            return float(v)
+    except OverflowError:  # an int beyond every float
+        return None
     return None
 
 
@@ -110,18 +139,18 @@ def _bool() -> tuple[Callable[[Any], Any], str]:
 
 def _layers() -> tuple[Callable[[Any], Any], str]:
     def check(v: Any) -> Any:
-        if isinstance(v, list) and all(_is_int(u) and u >= 1 for u in v):
+        if isinstance(v, list) and len(v) <= MAX_LAYERS and all(_is_int(u) and 1 <= u <= MAX_WIDTH for u in v):
             return list(v)
         raise ValueError
-    return check, "a list of positive integers (layer widths)"
+    return check, f"a list of at most {MAX_LAYERS} layer widths, each in 1..{MAX_WIDTH}"
 
 
 _ALL = LEARNERS
 ALGO_SCHEMA: dict[str, tuple[tuple[Callable[[Any], Any], str], tuple[str, ...]]] = {
     "learning_rate": (_real(0.0, math.inf, open_low=True), _ALL),
-    "buffer_size": (_int(1), _ALL),
+    "buffer_size": (_int(1, 10**8), _ALL),
     "learning_starts": (_int(0), _ALL),
-    "batch_size": (_int(1), _ALL),
+    "batch_size": (_int(1, 1 << 16), _ALL),
     "tau": (_real(0.0, 1.0, open_low=True), _ALL),
     "gamma": (_real(0.0, 1.0), _ALL),
     "train_freq": (_int(1), _ALL),
@@ -132,7 +161,7 @@ ALGO_SCHEMA: dict[str, tuple[tuple[Callable[[Any], Any], str], tuple[str, ...]]]
     "exploration_final_eps": (_real(0.0, 1.0), _ALL),
     "max_grad_norm": (_real(0.0, math.inf, open_low=True), _ALL),
     "net_arch": (_layers(), _ALL),
-    "n_steps": (_int(1), ("pcdqn", "sb3_dqn")),
+    "n_steps": (_int(1, 1000), ("pcdqn", "sb3_dqn")),
     "dueling": (_bool(), ("pcdqn",)),
     "double_q": (_bool(), ("pcdqn",)),
     "prioritized": (_bool(), ("pcdqn",)),
@@ -140,7 +169,7 @@ ALGO_SCHEMA: dict[str, tuple[tuple[Callable[[Any], Any], str], tuple[str, ...]]]
     "beta_0": (_real(0.0, 1.0), ("pcdqn",)),
     "prio_eps": (_real(0.0, math.inf, open_low=True), ("pcdqn",)),
     "dueling_net_arch": (_layers(), ("pcdqn",)),
-    "n_quantiles": (_int(1), ("qrdqn",)),
+    "n_quantiles": (_int(1, 1000), ("qrdqn",)),
 }
 TRAIN_SCHEMA: dict[str, tuple[Callable[[Any], Any], str]] = {
     "trials": _int(1),
@@ -231,8 +260,12 @@ class GridConfig:
             for seed in seeds:
                 run = self._resolve(cell, seed)
                 if run.run_id in seen:
-                    raise self._error(f"cells {seen[run.run_id]} and {cell} both name their runs "
-                                      f"{run.run_id!r}; make the axis values distinct", ("grid",))
+                    raise self._error(f"cells {short_repr(seen[run.run_id])} and {short_repr(cell)} both name their "
+                                      f"runs {short_repr(run.run_id)}; make the axis values distinct", ("grid",))
+                if len(run.run_id) > MAX_RUN_ID:
+                    raise self._error(f"the run id {short_repr(run.run_id)} is {len(run.run_id)} characters long (at "
+                                      f"most {MAX_RUN_ID}: it names a folder); use shorter variant names or axis "
+                                      "values", ("grid",))
                 seen[run.run_id] = cell
                 out.append(run)
         return out
@@ -250,7 +283,7 @@ class GridConfig:
             elif section == "algo":
                 if variant.learner not in ALGO_SCHEMA[key][1]:
                     raise self._error(f"{key} does not apply to learner {variant.learner!r} "
-                                      f"(variant {cell['variant']!r})", ("grid", axis))
+                                      f"(variant {short_repr(cell['variant'])})", ("grid", axis))
                 algo[key] = value
             elif section == "train":
                 train[key] = value
@@ -261,6 +294,11 @@ class GridConfig:
         except ValueError as err:
             knob = _knob_of(err)
             path = self._origin(cell, knob)
+            raise self._error(f"run {_run_id(cell, seed)}: {err}", path) from None
+        try:
+            check_n_worlds(train.get("n_worlds", TrainConfig.n_worlds), checked)
+        except ValueError as err:
+            path = ("grid", "train.n_worlds") if "train.n_worlds" in cell else ("train", "n_worlds")
             raise self._error(f"run {_run_id(cell, seed)}: {err}", path) from None
         run_id = _run_id(cell, seed)
         algo.setdefault("net_arch", list(DEFAULT_NET_ARCH))
@@ -314,7 +352,14 @@ def _slug(value: Any) -> str:
 
 
 def _dotted(path: tuple[Any, ...]) -> str:
-    return ".".join(str(p) for p in path)
+    return ".".join(_key_text(p) for p in path)
+
+
+def _key_text(key: Any) -> str:
+    """A key as it appears in a key path: as written when it is a short plain name, else its short repr."""
+    if isinstance(key, str) and key and key.isprintable() and key == key.strip() and len(key) <= 60:
+        return key
+    return short_repr(key)
 
 
 def _line(lines: Mapping[tuple[Any, ...], int], path: tuple[Any, ...]) -> int | None:
@@ -326,50 +371,116 @@ def _line(lines: Mapping[tuple[Any, ...], int], path: tuple[Any, ...]) -> int | 
 
 
 # --------------------------------------------------------------------------- reading YAML
+_INT_TAG, _MERGE_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:merge"
+_MAX_INT_DIGITS = 4000  # Python refuses to read longer integers (sys.int_info.default_max_str_digits)
+
+
+def _check_nesting(text: str, source: str) -> None:
+    """Refuse a document nested more than MAX_DEPTH levels deep, before PyYAML's recursive composer sees it."""
+    depth = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise ConfigError(f"nested more than {MAX_DEPTH} levels deep", source, None,
+                                  event.start_mark.line + 1)
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
+
+
 def _compose_lines(text: str, source: str) -> dict[tuple[Any, ...], int]:
-    """Map every key path of the document to its 1-based line; refuse duplicate keys."""
+    """Map every key path of the document to its 1-based line; refuse duplicate and non-scalar keys,
+    integers too long to read, and documents whose aliases nest too deep or expand too far."""
     root = yaml.compose(text, Loader=yaml.SafeLoader)
     lines: dict[tuple[Any, ...], int] = {}
+    constructor = yaml.constructor.SafeConstructor()
+    visited = 0
 
-    def walk(node: yaml.Node, path: tuple[Any, ...]) -> None:
+    def key_of(node: yaml.Node, path: tuple[Any, ...]) -> Any:
+        line = node.start_mark.line + 1
+        if not isinstance(node, yaml.ScalarNode):
+            raise ConfigError("a key must be a plain name, not a list or mapping", source, _dotted(path) or None, line)
+        check_scalar(node, path)
+        if node.tag == _MERGE_TAG:  # ``<<: *base`` merges a mapping in (YAML 1.1 merge key)
+            return "<<"
+        key = constructor.construct_object(node)
+        try:
+            hash(key)
+        except TypeError:  # pragma: no cover - scalars construct to hashable values
+            raise ConfigError("a key must be a plain name", source, _dotted(path) or None, line) from None
+        return key
+
+    def check_scalar(node: yaml.Node, path: tuple[Any, ...]) -> None:
+        if node.tag == _INT_TAG and len(node.value) > _MAX_INT_DIGITS:
+            raise ConfigError(f"an integer of {len(node.value)} digits is too long to read", source,
+                              _dotted(path) or None, node.start_mark.line + 1)
+
+    def walk(node: yaml.Node, path: tuple[Any, ...], depth: int) -> None:
+        nonlocal visited
+        visited += 1
+        if visited > MAX_VALUES:
+            raise ConfigError(f"the document expands to more than {MAX_VALUES} values (through its aliases)",
+                              source, _dotted(path) or None, node.start_mark.line + 1)
+        if depth > MAX_DEPTH:
+            raise ConfigError(f"nested more than {MAX_DEPTH} levels deep (through its aliases)", source,
+                              _dotted(path) or None, node.start_mark.line + 1)
         lines[path] = node.start_mark.line + 1
         if isinstance(node, yaml.MappingNode):
             seen: set[Any] = set()
             for key_node, value_node in node.value:
-                key = key_node.value
+                key = key_of(key_node, path)
                 if key in seen:
-                    raise ConfigError(f"duplicate key {key!r}", source, _dotted((*path, key)),
+                    raise ConfigError(f"duplicate key {short_repr(key)}", source, _dotted((*path, key)),
                                       key_node.start_mark.line + 1)
                 seen.add(key)
-                lines[(*path, key)] = key_node.start_mark.line + 1
-                walk(value_node, (*path, key))
+                walk(value_node, (*path, key), depth + 1)
                 lines[(*path, key)] = key_node.start_mark.line + 1
         elif isinstance(node, yaml.SequenceNode):
             for i, item in enumerate(node.value):
-                walk(item, (*path, i))
+                walk(item, (*path, i), depth + 1)
+        else:
+            check_scalar(node, path)
 
     if root is not None:
-        walk(root, ())
+        walk(root, (), 0)
     return lines
 
 
 def read_yaml(path: str | Path) -> tuple[Any, dict[tuple[Any, ...], int]]:
-    """Safe-load a YAML file and the line of every key; errors are :class:`ConfigError`."""
-    source = str(path)
+    """Safe-load a YAML file and the line of every key; errors are :class:`ConfigError`.
+
+    Nothing is ever evaluated (tags such as ``!!python/object`` are refused), and a file that is
+    not a regular file, larger than 1 MiB, nested deeper than 32 levels or whose aliases expand to
+    more than 100000 values is refused before it is loaded.
+    """
+    source = _one_line(str(path))
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError("no such file", source) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"cannot read: {err}", source) from None
+        file = Path(path)
+        if not file.exists():
+            raise ConfigError("no such file", source)
+        if not file.is_file():
+            raise ConfigError("not a regular file", source)
+        if file.stat().st_size > MAX_FILE_BYTES:
+            raise ConfigError(f"larger than {MAX_FILE_BYTES >> 20} MiB: not a config file", source)
+        text = file.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError, ValueError) as err:  # ValueError: a NUL character in the name
+        if isinstance(err, ConfigError):
+            raise
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else err  # without the file name again
+        raise ConfigError(f"cannot read: {reason}", source) from None
     try:
+        _check_nesting(text, source)
         lines = _compose_lines(text, source)
         data = yaml.safe_load(text)
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         what = " ".join(str(p) for p in (err.context, err.problem) if p)
         raise ConfigError(f"malformed YAML: {what}", source, None, mark.line + 1 if mark else None) from None
-    except yaml.YAMLError as err:
+    except yaml.reader.ReaderError as err:
+        char = f"#x{err.character:04x}" if isinstance(err.character, int) else repr(err.character)
+        raise ConfigError(f"malformed YAML: unacceptable character {char} at position {err.position}: {err.reason}",
+                          source) from None
+    except yaml.YAMLError as err:  # pragma: no cover - PyYAML's errors are marked or reader errors
         raise ConfigError(f"malformed YAML: {err}", source) from None
     return data, lines
 
@@ -395,10 +506,20 @@ def read_fragment(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"a fragment is a mapping of {', '.join(FRAGMENT_KEYS)}", source, None, 1)
     for key in data:
         if key not in FRAGMENT_KEYS:
-            raise ConfigError(f"unknown key in a fragment; allowed: {', '.join(FRAGMENT_KEYS)}", source, str(key),
-                              _line(lines, (key,)))
+            raise ConfigError(f"unknown key in a fragment; allowed: {', '.join(FRAGMENT_KEYS)}", source,
+                              _dotted((key,)), _line(lines, (key,)))
     parse_grid({k: data[k] for k in FRAGMENT_KEYS if k in data}, source=source, lines=lines)
     return {k: dict(data.get(k) or {}) for k in FRAGMENT_KEYS}
+
+
+def _read_named_fragment(path: Path, source: str | None, key: str, line: int | None) -> dict[str, Any]:
+    """:func:`read_fragment`, with a file that cannot be read blamed on the key that names it."""
+    try:
+        return read_fragment(path)
+    except ConfigError as err:
+        if err.key is None and err.line is None:  # no such file, not a regular file, cannot read, empty
+            raise ConfigError(f"{err.source}: {err.reason}", source, key, line) from None
+        raise
 
 
 def merge_fragments(data: Any, lines: dict[tuple[Any, ...], int], source: str,
@@ -412,8 +533,14 @@ def merge_fragments(data: Any, lines: dict[tuple[Any, ...], int], source: str,
     if not isinstance(includes, list) or not all(isinstance(i, str) for i in includes):
         raise ConfigError("must be a file name or a list of file names", source, "include", _line(lines, ("include",)))
     base = Path(source).parent
-    below = [read_fragment(base / name) for name in includes]
-    above = [read_fragment(name) for name in overrides]
+    line = _line(lines, ("include",))
+    itself = False
+    with contextlib.suppress(OSError, ValueError):  # a name that cannot be resolved fails when it is read
+        itself = any((base / name).resolve() == Path(source).resolve() for name in includes)
+    if itself:
+        raise ConfigError("a file cannot include itself", source, "include", line)
+    below = [_read_named_fragment(base / name, source, "include", line) for name in includes]
+    above = [_read_named_fragment(Path(name), None, "--override", None) for name in overrides]
     for key in FRAGMENT_KEYS:
         own = data.get(key)
         if own is not None and not isinstance(own, dict):
@@ -445,8 +572,9 @@ def parse_grid(data: Any, source: str = "<config>", lines: dict[tuple[Any, ...],
         if key not in TOP_KEYS:
             raise fail(f"unknown key; allowed: {', '.join(TOP_KEYS)}", key)
     name = data.get("name", default_name)
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9._-]+", name):
-        raise fail("must be a name of letters, digits, '.', '_' or '-'", "name")
+    if not _is_name(name):
+        raise fail(f"must be a name of at most {MAX_NAME} letters, digits, '.', '_' or '-' (not only dots), "
+                   f"got {short_repr(name)}", "name")
     env = _env_section(data.get("env"), fail, ("env",))
     algo = _algo_section(data.get("algo"), fail, ("algo",), learner=None)
     train = _train_section(data.get("train"), fail, ("train",))
@@ -456,6 +584,10 @@ def parse_grid(data: Any, source: str = "<config>", lines: dict[tuple[Any, ...],
     if not grid.runs():  # pragma: no cover - every axis is non-empty
         raise fail("the grid expands to no runs", "grid")
     return grid
+
+
+def _is_name(name: Any) -> bool:
+    return isinstance(name, str) and len(name) <= MAX_NAME and bool(_NAME.fullmatch(name)) and name.strip(".") != ""
 
 
 def _mapping(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> dict[str, Any]:
@@ -510,7 +642,7 @@ def _check_algo_value(key: Any, value: Any, fail: Callable[..., ConfigError], pa
     try:
         return check(value)
     except ValueError:
-        raise fail(f"must be {text}, got {value!r}", *path) from None
+        raise fail(f"must be {text}, got {short_repr(value)}", *path) from None
 
 
 def _train_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> dict[str, Any]:
@@ -527,7 +659,7 @@ def _check_train_value(key: Any, value: Any, fail: Callable[..., ConfigError], p
     try:
         return check(value)
     except ValueError:
-        raise fail(f"must be {text}, got {value!r}", *path) from None
+        raise fail(f"must be {text}, got {short_repr(value)}", *path) from None
 
 
 def _variants_section(value: Any, fail: Callable[..., ConfigError]) -> dict[str, Variant]:
@@ -539,15 +671,16 @@ def _variants_section(value: Any, fail: Callable[..., ConfigError]) -> dict[str,
     variants = {}
     for vname, spec in raw.items():
         path = ("variants", vname)
-        if not isinstance(vname, str) or not re.fullmatch(r"[A-Za-z0-9._-]+", vname):
-            raise fail("a variant name is letters, digits, '.', '_' or '-'", *path)
+        if not _is_name(vname):
+            raise fail(f"a variant name is at most {MAX_NAME} letters, digits, '.', '_' or '-' (not only dots)",
+                       *path)
         spec = _mapping(spec, fail, path)
         for key in spec:
             if key not in VARIANT_KEYS:
                 raise fail(f"unknown key; allowed: {', '.join(VARIANT_KEYS)}", *path, key)
         learner = spec.get("learner", "pcdqn")
         if learner not in LEARNERS:
-            raise fail(f"must be one of {', '.join(LEARNERS)}, got {learner!r}", *path, "learner")
+            raise fail(f"must be one of {', '.join(LEARNERS)}, got {short_repr(learner)}", *path, "learner")
         env = _env_section(spec.get("env"), fail, (*path, "env"))
         algo = _algo_section(spec.get("algo"), fail, (*path, "algo"), learner)
         variants[vname] = Variant(learner, env, algo)
@@ -567,12 +700,12 @@ def _grid_section(value: Any, fail: Callable[..., ConfigError], variants: dict[s
             raise fail("an axis lists a value twice", *path)
         if axis == "variant":
             for i, v in enumerate(values):
-                if v not in variants:
-                    raise fail(f"unknown variant {v!r}; defined: {', '.join(variants)}", *path, i)
+                if not isinstance(v, str) or v not in variants:
+                    raise fail(f"unknown variant {short_repr(v)}; defined: {', '.join(variants)}", *path, i)
         elif axis == "seed":
             for i, v in enumerate(values):
-                if not _is_int(v) or v < 0:
-                    raise fail(f"a seed is a non-negative integer, got {v!r}", *path, i)
+                if not _is_int(v) or not 0 <= v <= MAX_SEED:
+                    raise fail(f"a seed is an integer in 0..{MAX_SEED} (2**32 - 1), got {short_repr(v)}", *path, i)
         else:
             section, dot, key = str(axis).partition(".")
             if not dot or section not in ("env", "algo", "train"):

@@ -41,6 +41,7 @@ trial's values as a fragment that ``grid`` and ``train`` take with ``--override`
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
 import multiprocessing
 import sys
@@ -54,13 +55,16 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_pcdqn.dqn.trials import DivergenceError
-from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
 from sb3_pcdqn.experiments.config import (
     ALGO_SCHEMA,
+    MAX_SEED,
     ConfigError,
     GridConfig,
     RunConfig,
     _check_placement,
+    _dotted,
+    _knob_of,
     _line,
     merge_fragments,
     parse_grid,
@@ -81,6 +85,10 @@ DEFAULT_SEARCH: dict[str, dict[str, Any]] = {
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "none")
 TUNE_KEYS = ("sampler", "pruner", "seed", "objective_trials", "startup_trials", "heartbeat_s")
+MAX_HEARTBEAT_S = 3600
+# env knobs whose allowed values depend on one another (n_targets <= n_agents, mines that fit the field,
+# eps_0 <= eps_max, ...): a search over several of them is checked at every corner of its box
+COUPLED_KNOBS = ("size", "n_agents", "n_targets", "n_mines", "min_start_distance", "eps_0", "eps_min", "eps_max")
 MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget) diverged trials
 
 
@@ -136,7 +144,7 @@ def load_tune(path: str | Path) -> TuneConfig:
     grid = parse_grid(data, source=source, lines=lines, default_name=Path(path).stem)
 
     def fail(message: str, *key: Any) -> ConfigError:
-        return ConfigError(message, source, ".".join(map(str, key)) or None, _line(lines, key))
+        return ConfigError(message, source, _dotted(key) or None, _line(lines, key))
 
     extra = [axis for axis in grid.axes if axis not in ("seed", "variant")]
     if extra or len(grid.axes.get("variant", list(grid.variants)[:1])) != 1:
@@ -152,17 +160,18 @@ def load_tune(path: str | Path) -> TuneConfig:
         if key not in TUNE_KEYS:
             raise fail(f"unknown key; allowed: {', '.join(TUNE_KEYS)}", "tune", key)
     sampler = settings.get("sampler", "tpe")
-    if sampler not in SAMPLERS:
-        raise fail(f"must be one of {', '.join(SAMPLERS)}, got {sampler!r}", "tune", "sampler")
+    if not isinstance(sampler, str) or sampler not in SAMPLERS:
+        raise fail(f"must be one of {', '.join(SAMPLERS)}, got {short_repr(sampler)}", "tune", "sampler")
     pruner = settings.get("pruner", "median")
-    if pruner not in PRUNERS:
-        raise fail(f"must be one of {', '.join(PRUNERS)}, got {pruner!r}", "tune", "pruner")
+    if not isinstance(pruner, str) or pruner not in PRUNERS:
+        raise fail(f"must be one of {', '.join(PRUNERS)}, got {short_repr(pruner)}", "tune", "pruner")
     numbers = {}
-    for key, default, low in (("seed", 0, 0), ("objective_trials", 500, 1), ("startup_trials", 5, 0),
-                              ("heartbeat_s", 10, 1)):
+    for key, default, low, high in (("seed", 0, 0, MAX_SEED), ("objective_trials", 500, 1, math.inf),
+                                    ("startup_trials", 5, 0, math.inf), ("heartbeat_s", 10, 1, MAX_HEARTBEAT_S)):
         value = settings.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise fail(f"must be an integer >= {low}, got {value!r}", "tune", key)
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            allowed = f"an integer >= {low}" if high == math.inf else f"an integer in {low}..{high}"
+            raise fail(f"must be {allowed}, got {short_repr(value)}", "tune", key)
         numbers[key] = value
     if numbers["objective_trials"] > runs[0].train.trials:
         raise fail(f"must be at most train.trials ({runs[0].train.trials})", "tune", "objective_trials")
@@ -176,8 +185,9 @@ def _parse_search(search: Any, fail: Any, run: RunConfig) -> tuple[Param, ...]:
     if not isinstance(search, dict) or not search:
         raise fail("must be a mapping of knob: {low, high[, log]} or {choices: [...]}", "search")
     params = []
+    raw_names: dict[str, Any] = {}  # the resolved name -> the name the file gives
     for raw_name, spec in search.items():
-        name = str(ALIASES.get(raw_name, raw_name))
+        name = str(ALIASES.get(raw_name, raw_name)) if isinstance(raw_name, str) else _dotted((raw_name,))
         section, dot, key = str(name).partition(".")
         if not dot or section not in ("env", "algo"):
             raise fail("a searched knob is env.KNOB, algo.KEY or one of sigma, lambda, beta, rho, c",
@@ -186,25 +196,34 @@ def _parse_search(search: Any, fail: Any, run: RunConfig) -> tuple[Param, ...]:
             raise fail("unknown env knob", "search", raw_name)
         if section == "algo" and (key not in ALGO_SCHEMA or run.learner not in ALGO_SCHEMA[key][1]):
             raise fail(f"not an algo key of learner {run.learner!r}", "search", raw_name)
+        if name in raw_names:
+            raise fail(f"searched twice (also as {_dotted((raw_names[name],))})", "search", raw_name)
+        raw_names[name] = raw_name
         if not isinstance(spec, dict):
             raise fail("must be {low, high[, log]} or {choices: [...]}", "search", raw_name)
-        unknown = set(spec) - {"low", "high", "log", "choices"}
+        unknown = [k for k in spec if k not in ("low", "high", "log", "choices")]
         if unknown:
-            raise fail(f"unknown keys {sorted(unknown)}; allowed: low, high, log, choices", "search", raw_name)
+            raise fail(f"unknown keys {', '.join(map(short_repr, unknown))}; allowed: low, high, log, choices",
+                       "search", raw_name)
         if "choices" in spec:
             choices = spec["choices"]
+            if set(spec) != {"choices"}:
+                raise fail("choices go alone: give either {choices: [...]} or {low, high[, log]}", "search", raw_name)
             if not isinstance(choices, list) or not choices:
                 raise fail("choices must be a non-empty list", "search", raw_name, "choices")
+            if len({repr(v) for v in choices}) != len(choices):
+                raise fail("choices list a value twice", "search", raw_name, "choices")
             param = Param(name, choices=tuple(choices))
             for value in choices:
                 _check_value(param, value, run, fail, raw_name)
         else:
             low, high = spec.get("low"), spec.get("high")
-            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                       for v in (low, high)):
-                raise fail("low and high must be numbers", "search", raw_name)
+            for end, value in (("low", low), ("high", high)):
+                if not _finite(value):
+                    raise fail(f"{end} must be a finite number, got {short_repr(value)}", "search", raw_name, end)
             if not low < high:  # type: ignore[operator]
-                raise fail(f"inverted or empty range: low {low} must be below high {high}", "search", raw_name)
+                raise fail(f"inverted or empty range: low {short_repr(low)} must be below high {short_repr(high)}",
+                           "search", raw_name)
             log = spec.get("log", False)
             if not isinstance(log, bool) or (log and low <= 0):  # type: ignore[operator]
                 raise fail("log must be true or false, and a log range needs low > 0", "search", raw_name)
@@ -213,7 +232,48 @@ def _parse_search(search: Any, fail: Any, run: RunConfig) -> tuple[Param, ...]:
             for value in (low, high):
                 _check_value(param, value, run, fail, raw_name)
         params.append(param)
+    _check_corners(params, run, fail, raw_names)
     return tuple(params)
+
+
+def _finite(value: Any) -> bool:
+    """A finite int or float (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond every float
+        return False
+
+
+def _check_corners(params: list[Param], run: RunConfig, fail: Any, raw_names: dict[str, Any]) -> None:
+    """Refuse a search over coupled env knobs whose values clash somewhere in its box.
+
+    Each coupled limit is monotone in every knob (more agents, fewer cells, a larger distance are all
+    harder), so the values that clash, if any, include a corner: the ends of every range, the smallest
+    and largest of every list of choices.
+    """
+    coupled = [p for p in params if p.name.partition(".")[0] == "env" and p.name.partition(".")[2] in COUPLED_KNOBS]
+    if len(coupled) < 2:
+        return
+    ends: list[list[Any]] = []
+    for p in coupled:
+        if p.choices:
+            ends.append(sorted({min(p.choices), max(p.choices)}))
+        else:
+            assert p.low is not None and p.high is not None
+            ends.append([int(p.low), int(p.high)] if p.integer else [p.low, p.high])
+    for corner in itertools.product(*ends):
+        values = dict(zip((p.name for p in coupled), corner))
+        try:
+            _apply(run, values)
+        except (ConfigError, ValueError) as err:
+            reason = err.reason if isinstance(err, ConfigError) else str(err)
+            knob = _knob_of(err)
+            blamed = f"env.{knob}" if f"env.{knob}" in values else coupled[0].name
+            shown = ", ".join(f"{name.partition('.')[2]}={short_repr(v)}" for name, v in values.items())
+            raise fail(f"the searched values do not fit together at {shown}: {reason}", "search",
+                       raw_names[blamed]) from None
 
 
 def _integer_knob(section: str, key: str) -> bool:
@@ -229,7 +289,7 @@ def _check_value(param: Param, value: Any, run: RunConfig, fail: Any, raw_name: 
         _apply(run, {param.name: int(value) if param.integer else value})
     except (ConfigError, ValueError) as err:
         reason = err.reason if isinstance(err, ConfigError) else str(err)
-        raise fail(f"{value!r} is outside the knob's range: {reason}", "search", raw_name) from None
+        raise fail(f"{short_repr(value)} is outside the knob's range: {reason}", "search", raw_name) from None
 
 
 def _apply(run: RunConfig, values: dict[str, Any]) -> RunConfig:
@@ -244,7 +304,7 @@ def _apply(run: RunConfig, values: dict[str, Any]) -> RunConfig:
             try:
                 algo[key] = check(value)
             except ValueError:
-                raise ConfigError(f"must be {text}, got {value!r}", key=name) from None
+                raise ConfigError(f"must be {text}, got {short_repr(value)}", key=name) from None
     config = MinefieldConfig.from_kwargs(**env)
     _check_placement(config)
     return replace(run, env=config.to_dict(), algo=algo)
