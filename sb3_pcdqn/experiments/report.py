@@ -51,7 +51,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy import stats
 
-from sb3_pcdqn.experiments.runner import DONE, TRIAL_COLUMNS
+from sb3_pcdqn.experiments.runner import DONE, TRIAL_COLUMNS, named_error
 
 __all__ = [
     "Run",
@@ -545,6 +545,6 @@ def _write_atomic(path: Path, write: Callable[[Path], object]) -> None:
         write(tmp)
         tmp.chmod(0o644)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         tmp.unlink(missing_ok=True)
-        raise
+        raise named_error(err, path) from None

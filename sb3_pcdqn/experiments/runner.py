@@ -57,9 +57,16 @@ def write_atomic(path: Path, data: str | bytes) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         tmp.unlink(missing_ok=True)  # a failed write leaves nothing half-written behind
-        raise
+        raise named_error(err, path) from None
+
+
+def named_error(err: BaseException, path: Path) -> BaseException:
+    """``err``, or for an OS error that names no file (a failed write), the same error naming ``path``."""
+    if isinstance(err, OSError) and err.filename is None and err.errno is not None:
+        return type(err)(err.errno, err.strerror, str(path))
+    return err
 
 
 def is_finished(run_dir: Path) -> bool:

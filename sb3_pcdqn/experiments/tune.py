@@ -391,13 +391,14 @@ def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
                 )
         except Exception as err:  # SQLAlchemy raises many kinds for a bad URL or an unreachable server
             last = err
-            if not isinstance(err, sqlalchemy.exc.DBAPIError) or "authentication" in str(err):
-                break  # a malformed URL, an unknown dialect, a bad password: trying again will not help
+            if not isinstance(err, sqlalchemy.exc.DBAPIError) or any(
+                    text in str(err) for text in ("authentication", "disk is full", "readonly", "read-only")):
+                break  # a malformed URL, an unknown dialect, a bad password, a full disk: trying again will not help
             time.sleep(0.5 * (attempt + 1))
     shown = _hide_password(url)
     reason = str(last).replace(url, shown)
     raise ConfigError(f"cannot open storage {shown!r}: {type(last).__name__}: {reason}".splitlines()[0],
-                      key="--storage") from None
+                      key=None if url.startswith("sqlite:") else "--storage") from None  # a file: the path says it
 
 
 def _hide_password(url: str) -> str:
@@ -433,9 +434,17 @@ def worker(tune_path: str, storage: str, name: str, budget: int) -> int:
 
     torch.set_num_threads(1)
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # a surplus trial is an expected FAIL, not news
+    import sqlalchemy.exc
+
     tune = load_tune(tune_path)
-    study = _study(tune, storage, name)
-    objective = _objective(tune, budget)
+    try:
+        return _work(_study(tune, storage, name), _objective(tune, budget), budget)
+    except sqlalchemy.exc.SQLAlchemyError as err:  # e.g. the disk under an embedded study.db is full
+        reason = str(getattr(err, "orig", None) or err).splitlines()[0]
+        raise TuneError(f"storage {_hide_password(storage)}: {type(err).__name__}: {reason}") from None
+
+
+def _work(study: optuna.Study, objective: Any, budget: int) -> int:
     ran = 0
     while _count(study, optuna.trial.TrialState.COMPLETE) < budget:
         study.optimize(objective, n_trials=1, catch=(SurplusTrial, DivergenceError), gc_after_trial=False)
@@ -490,7 +499,8 @@ def retry_orphans(study: optuna.Study) -> list[int]:
     Only for a study no live process works on (the embedded storage under the folder lock).
     """
     storage = study._storage
-    callback = storage.get_heartbeat_stale_trial_callback() if isinstance(storage, optuna.storages.RDBStorage) \
+    # the study's storage is Optuna's cache over the RDB storage; both hand out the retry callback
+    callback = storage.get_heartbeat_stale_trial_callback() if hasattr(storage, "get_heartbeat_stale_trial_callback") \
         else None
     failed = []
     for trial in study.get_trials(deepcopy=True, states=(optuna.trial.TrialState.RUNNING,)):
