@@ -246,12 +246,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from sb3_pcdqn.experiments.evaluate import evaluate
 
-    if not Path(args.zip).is_file():
-        raise ValueError(f"{args.zip}: no such file")
     result = evaluate(args.zip, trials=args.trials, seed=args.seed, csv_path=args.csv, gif_path=args.gif,
                       trust=args.trust)
     print(f"{args.zip}: {args.trials} greedy trials (seed {args.seed})")
