@@ -595,6 +595,8 @@ REGRESSIONS: dict[str, tuple[str, list[str]]] = {
     "dots_name": (SMOKE_TEXT.replace("name: smoke", "name: '..'"), ["name", "not only dots"]),
     # includes: a NUL in the name was a ValueError naming nothing; /dev/zero was read forever
     "include_nul": (SMOKE_TEXT + 'include: "a\\0b"\n', [":12:", "include", "no such file"]),
+    # an unreadable include repeated its (here 300-character) name: a 722-character line
+    "include_long_name": (SMOKE_TEXT + f"include: {'x' * 300}\n", [":12:", "include", "...", "cannot read"]),
     "include_itself": (SMOKE_TEXT + "include: grid.yaml\n", [":12:", "include", "cannot include itself"]),
     "include_device": (SMOKE_TEXT + "include: /dev/zero\n", [":12:", "include", "/dev/zero: not a regular file"]),
 }
