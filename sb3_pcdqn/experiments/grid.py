@@ -116,6 +116,7 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
             else:
                 todo.append(run)
         _write_grid_files(grid, out, command)
+        _warn_of_other_runs(out, {run.run_id for run in runs})
         t0 = time.perf_counter()
         _execute(todo, out, jobs, progress, result, total=len(runs))
         _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
@@ -222,6 +223,14 @@ def check_finished_run(run: RunConfig, run_dir: Path) -> None:
         where = _first_difference(saved, wanted)
         raise ConfigError(f"the finished run in {run_dir} was made with another config ({where}); use another "
                           f"--out, or delete {run_dir} to run it again", key=run.run_id)
+
+
+def _warn_of_other_runs(out: Path, ids: set[str]) -> None:
+    """Say on stderr when the folder holds finished runs this grid does not list (the report counts them)."""
+    others = sorted(p.name for p in (out / "runs").iterdir() if p.name not in ids and is_finished(p))
+    if others:
+        print(f"note: {out / 'runs'} holds {len(others)} finished runs that this grid does not list (e.g. "
+              f"{others[0]}); the report includes them: remove them or use another --out", file=sys.stderr)
 
 
 def _first_difference(old: Any, new: Any, path: str = "") -> str:
