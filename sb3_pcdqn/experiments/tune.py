@@ -27,7 +27,11 @@ numbered below it, and if the budget is already taken it ends as FAIL with user 
 ``surplus``. Heartbeats mark the trial of a killed worker FAIL; Optuna's
 ``RetryHeartbeatStaleTrialCallback`` (its name since Optuna 4.9, which deprecated
 ``RetryFailedTrialCallback``) queues it again, and the next worker to ask runs it. A trial's
-heartbeat beats every ``heartbeat_s`` seconds and goes stale after three missed beats.
+heartbeat beats every ``heartbeat_s`` seconds and goes stale after three missed beats. With the
+embedded storage (no ``storage`` given) one tune process at a time works on the output folder (the
+lock of :func:`~sb3_pcdqn.experiments.grid.folder_lock`), so trials it finds RUNNING were left by a
+killed process: :func:`retry_orphans` fails and queues them again at once. Worker processes die with
+the tune process; a worker's error reaches the caller as one line (:class:`TuneError`).
 The pruner waits for the first half of the first seed's intervals before it prunes. A trial whose
 training diverges (non-finite loss or network, :class:`~sb3_pcdqn.dqn.trials.DivergenceError`) ends
 FAIL with user attribute ``diverged`` (never a best value); once the study holds ``max(10, 2 x
