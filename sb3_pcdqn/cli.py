@@ -287,6 +287,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(args.verb, err)
     except OSError as err:  # a missing file, a full disk, a read-only or forbidden folder
         return _fail(args.verb, _os_error(err))
+    except MemoryError:
+        return _fail(args.verb, "out of memory; lower algo.buffer_size, train.n_worlds or the network's size")
     except KeyboardInterrupt:
         print(f"sb3-pcdqn {args.verb}: interrupted", file=sys.stderr)
         return 130

@@ -483,10 +483,12 @@ def test_a_diverging_trial_is_failed_and_never_the_best(tmp_path: Path) -> None:
     assert yaml.safe_load((tmp_path / "out" / "best.yaml").read_text()) == {"algo": {"learning_rate": 1.0e-3}}
 
 
-def test_a_study_whose_trials_all_diverge_stops_with_one_line(tmp_path: Path) -> None:
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_study_whose_trials_all_diverge_stops_with_one_line(tmp_path: Path, jobs: int) -> None:
+    """With two worker processes the first one's error is the parent's one line."""
     tune = _write_tune(tmp_path / "div.yaml", grid={"seed": [0]}, search={"algo.learning_rate": {"choices": [1.0e30]}},
                        tune={"pruner": "none"})
-    proc = _run(["tune", tune.name, "--out", "out", "--trials", 1], tmp_path)
+    proc = _run(["tune", tune.name, "--out", "out", "--trials", 1, "--jobs", jobs], tmp_path)
     assert proc.returncode == 2
     line = _one_error_line(proc)
     assert "10 trials of the study diverged" in line and "non-finite loss" in line and "search" in line, line

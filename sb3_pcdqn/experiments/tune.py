@@ -450,9 +450,11 @@ def worker(tune_path: str, storage: str, name: str, budget: int) -> int:
 
 def _work(study: optuna.Study, objective: Any, budget: int) -> int:
     ran = 0
+    mine: list[optuna.trial.FrozenTrial] = []  # this worker's trials (the study's last may be another's)
     while _count(study, optuna.trial.TrialState.COMPLETE) < budget:
-        study.optimize(objective, n_trials=1, catch=(SurplusTrial, DivergenceError), gc_after_trial=False)
-        last = study.get_trials(deepcopy=False)[-1]
+        study.optimize(objective, n_trials=1, catch=(SurplusTrial, DivergenceError), gc_after_trial=False,
+                       callbacks=[lambda _, trial: mine.append(trial)])
+        last = mine[-1]
         if last.user_attrs.get("surplus"):
             break
         ran += 1
