@@ -243,7 +243,8 @@ def test_killed_postgres_worker_trial_is_failed_by_heartbeat_and_retried(tmp_pat
             assert first.poll() is None, f"the first worker ended before a trial ran: {first.communicate()}"
             assert time.monotonic() < deadline, "no RUNNING trial with its parameters within 90 s"
             try:
-                running = next((t for t in _trials(storage, "s") if t.state == State.RUNNING and t.params), None)
+                running = next((t for t in _trials(storage, "s")  # every knob suggested: the trial trains
+                                if t.state == State.RUNNING and len(t.params) == len(DEFAULT_KNOBS)), None)
             except KeyError:  # the study is not created yet
                 pass
             if running is None:
