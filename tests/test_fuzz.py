@@ -19,20 +19,18 @@ every run sees the same examples.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import re
-import signal
 import subprocess
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
-from cli_helpers import CLI, run_cases
+from cli_helpers import CLI, run_cases, time_limit
 from hypothesis import Phase, event, example, given, settings
 from hypothesis import strategies as st
 
@@ -271,25 +269,9 @@ def _allowed_blame(mutations: list[tuple[str, tuple[Any, ...], Any]]) -> set[str
 
 
 # ---------------------------------------------------------------------------- checks
-@contextlib.contextmanager
-def _no_hang(seconds: float) -> Iterator[None]:
-    """Raise TimeoutError (failing the test) when the body runs longer than ``seconds``."""
-
-    def expire(signum: int, frame: Any) -> None:
-        raise TimeoutError(f"no answer within {seconds} s: a hang")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
 def _refusal(call: Callable[[], Any], seconds: float = 20.0) -> ValueError | None:
     """None when ``call()`` returns, its ValueError when it refuses; any other exception fails the test."""
-    with _no_hang(seconds):
+    with time_limit(seconds):
         try:
             call()
         except ValueError as err:
@@ -526,7 +508,7 @@ def test_small_and_crowded_fields_build_and_step_or_are_refused(case: tuple[dict
         return
     env = built[0]
     rng = np.random.default_rng(0)
-    with _no_hang(20):
+    with time_limit(20):
         obs = env.reset()
         assert obs.shape == (env.num_envs, env.observation_space.shape[0]) and np.isfinite(obs).all()
         for _ in range(2 * knobs["max_steps"] + 1):

@@ -13,17 +13,14 @@ from __future__ import annotations
 import io
 import math
 import pathlib
-import signal
 import subprocess
 import zipfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from datetime import timedelta
 from typing import Any
 
 import pytest
 import yaml
-from cli_helpers import CLI, run_cases
+from cli_helpers import CLI, run_cases, time_limit
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -57,27 +54,12 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     return {"raw": raw, "members": members, "path": folder / "case" / "model.zip"}
 
 
-@contextmanager
-def _time_limit(seconds: float) -> Iterator[None]:
-    """Raise TimeoutError in the block after ``seconds`` (a hang fails the test instead of stalling it)."""
-    def expire(signum: int, frame: Any) -> None:
-        raise TimeoutError(f"a case ran past {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
 def _outcome(path: pathlib.Path, raw: bytes) -> str:
     """Write ``raw`` to ``path`` and evaluate it: "evaluated" (rates checked) or "refused" (message checked)."""
     path.parent.mkdir(exist_ok=True)
     path.write_bytes(raw)
     try:
-        with _time_limit(LIMIT_S):
+        with time_limit(LIMIT_S):
             rates = evaluate(path, trials=2, seed=0)["rates"]
     except (ValueError, FileNotFoundError) as error:
         message = str(error)
