@@ -117,12 +117,12 @@ def _check_folder(folder: Path) -> None:
 def _stamps(cwd: Path, pattern: str) -> dict[Path, tuple[int, int]]:
     """The files under ``cwd`` matching ``pattern``, with their inode and modification time."""
     stamps = {}
-    for path in cwd.glob(pattern):
-        try:
+    try:
+        for path in cwd.glob(pattern):
             stat = path.stat()
-        except FileNotFoundError:  # renamed or removed in between
-            continue
-        stamps[path] = (stat.st_ino, stat.st_mtime_ns)
+            stamps[path] = (stat.st_ino, stat.st_mtime_ns)
+    except FileNotFoundError:  # a file or folder went in between (a rerun empties its run folder): look again
+        return {}
     return stamps
 
 
