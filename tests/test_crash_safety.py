@@ -8,14 +8,13 @@
   zip passes its CRC check, a PNG ends with its IEND chunk, YAML and JSON parse) and a completion marker
   stands only beside its results. The next invocation resumes (it is itself killed, ten times), and the
   last one, left to finish, gives the reference bytes and leaves no temporary file behind;
-- a full disk (a small tmpfs, or else a file-size limit) and a read-only folder (a read-only tmpfs, or
+- a full disk (a small tmpfs, and a file-size limit) and a read-only folder (a read-only tmpfs, or
   else a folder without write permission) make every verb exit 2 with one line naming the path.
 """
 
 from __future__ import annotations
 
 import csv
-import errno
 import io
 import json
 import os
@@ -324,16 +323,20 @@ def _file_size_limit(size: int) -> Any:
     return limit
 
 
-@pytest.fixture
-def full_folder(tmp_path: Path) -> Iterator[tuple[Path, bool]]:
-    """A folder on a disk with 120 KiB free (a tmpfs: True), else a plain folder (False: limit file sizes)."""
+@pytest.fixture(params=["tmpfs", "file-size-limit"])
+def full_folder(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[tuple[Path, bool]]:
+    """A folder on a disk with 120 KiB free (a tmpfs: True), or a plain one (False: the CLI's files are limited).
+
+    Where a tmpfs cannot be mounted, both parameters take the file-size limit.
+    """
     folder = tmp_path / "full"
-    if _mount_tmpfs(folder, "120k"):
+    if request.param == "tmpfs" and _mount_tmpfs(folder, "120k"):
         try:
             yield folder, True
         finally:
             _unmount(folder)
     else:
+        folder.mkdir()
         yield folder, False
 
 
@@ -369,7 +372,7 @@ def _assert_one_line(done: subprocess.CompletedProcess[str], verb: str, *needles
     return lines[0]
 
 
-FULL = {errno.ENOSPC: "No space left on device", errno.EFBIG: "File too large", 0: "database or disk is full"}
+FULL = ("No space left on device", "File too large", "database or disk is full", "disk I/O error")  # OS, SQLite
 
 
 def test_a_full_disk_stops_every_verb_with_one_line(reference: dict[str, Any], tmp_path: Path,
@@ -384,15 +387,17 @@ def test_a_full_disk_stops_every_verb_with_one_line(reference: dict[str, Any], t
         "evaluate": ["evaluate", model, "--trials", 5, "--csv", folder / "evaluated.csv"],
     }
     for verb, args in cases.items():
-        small = verb == "evaluate"  # its CSV is small: fill the disk first (or limit files to 64 bytes)
-        if small and mounted:
+        if verb == "evaluate" and mounted:  # its CSV is small: fill the disk first
             with pytest.raises(OSError), open(folder / "filler", "wb") as f:
                 for _ in range(1000):
                     f.write(b"\0" * 4096)
                     f.flush()
-        extra = {} if mounted else {"preexec_fn": _file_size_limit(64 if small else 120 * 1024)}
+        # without the tmpfs: files limited to 120 KiB, 32 KiB for tune (its study.db outgrows that at once)
+        # and 64 bytes for evaluate's CSV
+        limit = {"tune": 32 * 1024, "evaluate": 64}.get(verb, 120 * 1024)
+        extra = {} if mounted else {"preexec_fn": _file_size_limit(limit)}
         line = _assert_one_line(_run(args, tmp_path, **extra), verb, str(folder))
-        assert any(reason in line for reason in FULL.values()), line
+        assert any(reason in line for reason in FULL), line
     assert not (folder / "run").exists()  # the failed run left nothing behind
     assert not (folder / "grid" / "runs").exists() or list((folder / "grid" / "runs").iterdir()) == []
     assert not (folder / "evaluated.csv").exists()

@@ -396,7 +396,8 @@ def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
         except Exception as err:  # SQLAlchemy raises many kinds for a bad URL or an unreachable server
             last = err
             if not isinstance(err, sqlalchemy.exc.DBAPIError) or any(
-                    text in str(err) for text in ("authentication", "disk is full", "readonly", "read-only")):
+                    text in str(err) for text in ("authentication", "disk is full", "disk I/O", "readonly",
+                                                  "read-only")):
                 break  # a malformed URL, an unknown dialect, a bad password, a full disk: trying again will not help
             time.sleep(0.5 * (attempt + 1))
     shown = _hide_password(url)
