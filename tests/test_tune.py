@@ -493,3 +493,37 @@ def test_a_study_whose_trials_all_diverge_stops_with_one_line(tmp_path: Path, jo
     assert proc.returncode == 2
     line = _one_error_line(proc)
     assert "10 trials of the study diverged" in line and "non-finite loss" in line and "search" in line, line
+
+
+def test_sampler_seed_is_the_files_for_the_first_worker_of_a_new_study_only() -> None:
+    from sb3_pcdqn.experiments.tune import load_tune, sampler_seed
+
+    tune = load_tune(Path(__file__).resolve().parents[1] / "grids" / "tune.yaml")
+    assert sampler_seed(tune, 0, 0) == tune.seed
+    others = {sampler_seed(tune, index, existing) for index, existing in ((1, 0), (2, 0), (0, 5), (1, 5))}
+    assert tune.seed not in others and len(others) == 4
+
+
+def test_two_workers_and_a_resumed_study_never_propose_the_same_point(tmp_path: Path) -> None:
+    """One seed for every worker made each proposal twice (random sampler, TPE's startup trials)."""
+    tune = _write_tune(tmp_path / "par.yaml", grid={"seed": [0]}, train={"trials": 40, "interval": 20},
+                       tune={"pruner": "none", "sampler": "random", "objective_trials": 20})
+    proc = _run(["tune", tune.name, "--out", "out", "--trials", 4, "--jobs", 2], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    resumed = _run(["tune", tune.name, "--out", "out", "--trials", 6], tmp_path)  # two more, one worker
+    assert resumed.returncode == 0, resumed.stderr
+    _, rows = _read_trials(tmp_path / "out" / "trials.csv")
+    points = [tuple(v for k, v in r.items() if k.startswith("params_")) for r in rows if r["state"] == "COMPLETE"]
+    assert len(points) == 6 and len(set(points)) == 6, points
+
+
+def test_one_worker_on_a_new_study_proposes_the_same_points_every_time(tmp_path: Path) -> None:
+    tune = _write_tune(tmp_path / "one.yaml", grid={"seed": [0]}, train={"trials": 40, "interval": 20},
+                       tune={"pruner": "none", "sampler": "random", "objective_trials": 20})
+    tables = []
+    for out in ("a", "b"):
+        proc = _run(["tune", tune.name, "--out", out, "--trials", 2], tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        _, rows = _read_trials(tmp_path / out / "trials.csv")
+        tables.append([{k: v for k, v in r.items() if k != "duration_s"} for r in rows])
+    assert tables[0] == tables[1] and len(tables[0]) == 2

@@ -48,6 +48,7 @@ import contextlib
 import itertools
 import math
 import multiprocessing
+import os
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -416,13 +417,15 @@ def _hide_password(url: str) -> str:
         return url
 
 
-def _study(tune: TuneConfig, storage: str, name: str) -> optuna.Study:
+def _study(tune: TuneConfig, storage: str, name: str, sampler_seed: int | None = None) -> optuna.Study:
+    """The study (created if new) with the file's sampler seeded ``sampler_seed`` (default ``tune.seed``)."""
     warmup = (tune.base.train.trials // tune.base.train.interval) // 2
+    seed = tune.seed if sampler_seed is None else sampler_seed
     sampler: optuna.samplers.BaseSampler
     if tune.sampler == "random":
-        sampler = optuna.samplers.RandomSampler(seed=tune.seed)
+        sampler = optuna.samplers.RandomSampler(seed=seed)
     else:
-        sampler = optuna.samplers.TPESampler(seed=tune.seed, n_startup_trials=tune.startup_trials)
+        sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=tune.startup_trials)
     pruner: optuna.pruners.BasePruner = (
         optuna.pruners.MedianPruner(n_startup_trials=tune.startup_trials, n_warmup_steps=warmup)
         if tune.pruner == "median"
@@ -433,8 +436,26 @@ def _study(tune: TuneConfig, storage: str, name: str) -> optuna.Study:
                                direction="maximize", load_if_exists=True)
 
 
-def worker(tune_path: str, storage: str, name: str, budget: int) -> int:
-    """Run trials of the study until it holds ``budget`` COMPLETE trials; returns how many this ran."""
+def sampler_seed(tune: TuneConfig, index: int, existing: int) -> int:
+    """The sampler seed of worker ``index`` joining a study that holds ``existing`` trials.
+
+    The first worker of a new study uses ``tune.seed``, so one worker on a new study gives the same
+    trials every time. Any other worker (a second process, a rerun resuming the study, a worker on
+    another machine) draws its own seed from ``tune.seed``, its index, the trials so far and its
+    process id: with one seed for all, every worker's sampler would propose the same points (the
+    random sampler, and TPE's startup trials), and a resumed study would repeat its first ones.
+    """
+    if index == 0 and existing == 0:
+        return tune.seed
+    entropy = [tune.seed, index, existing, os.getpid()]
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
+
+def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0) -> int:
+    """Run trials of the study until it holds ``budget`` COMPLETE trials; returns how many this ran.
+
+    ``index`` numbers the worker processes of one ``tune`` call (see :func:`sampler_seed`).
+    """
     import torch
 
     torch.set_num_threads(1)
@@ -443,7 +464,9 @@ def worker(tune_path: str, storage: str, name: str, budget: int) -> int:
 
     tune = load_tune(tune_path)
     try:
-        return _work(_study(tune, storage, name), _objective(tune, budget), budget)
+        existing = len(_study(tune, storage, name).get_trials(deepcopy=False))
+        study = _study(tune, storage, name, sampler_seed(tune, index, existing))
+        return _work(study, _objective(tune, budget), budget)
     except sqlalchemy.exc.SQLAlchemyError as err:  # e.g. the disk under an embedded study.db is full
         reason = str(getattr(err, "orig", None) or err).splitlines()[0]
         raise TuneError(f"storage {_hide_password(storage)}: {type(err).__name__}: {reason}") from None
@@ -525,8 +548,8 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int) ->
     """``jobs`` worker processes (they die with this one); raise the first one's error, if any."""
     context = multiprocessing.get_context("spawn")
     errors = context.SimpleQueue()
-    procs = [context.Process(target=_worker_process, args=(tune_path, url, name, budget, errors))
-             for _ in range(jobs)]
+    procs = [context.Process(target=_worker_process, args=(tune_path, url, name, budget, errors, i))
+             for i in range(jobs)]
     for proc in procs:
         proc.start()
     for proc in procs:
@@ -538,12 +561,12 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int) ->
         raise TuneError(f"a tune worker process ended abnormally (exit codes {codes})")
 
 
-def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any) -> None:
+def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any, index: int) -> None:
     from sb3_pcdqn.experiments.grid import die_with_parent
 
     die_with_parent()
     try:
-        worker(tune_path, url, name, budget)
+        worker(tune_path, url, name, budget, index)
     except Exception as err:  # one line for the parent to raise; no traceback on the worker's stderr
         errors.put(str(err).splitlines()[0] if str(err) else type(err).__name__)
         sys.exit(1)
