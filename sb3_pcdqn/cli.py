@@ -135,14 +135,14 @@ def _fail(verb: str, message: object) -> int:
 def _os_error(err: OSError) -> str:
     """``PATH: reason`` for an operating-system error (the folder, for a writer's temporary file)."""
     import os
+    from pathlib import Path
+
+    from sb3_pcdqn.experiments.runner import is_temporary
 
     if err.filename is None:
         return str(err)
-    path = os.fsdecode(err.filename)
-    name = os.path.basename(path)
-    if name.startswith(".") and (".tmp-" in name or name.endswith(".tmp")):
-        path = os.path.dirname(path) or "."
-    return f"{path}: {err.strerror or err}"
+    path = Path(os.fsdecode(err.filename))
+    return f"{path.parent if is_temporary(path) else path}: {err.strerror or err}"
 
 
 def _print_rates(rates: dict[str, float]) -> None:
@@ -246,7 +246,6 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-
     from sb3_pcdqn.experiments.evaluate import evaluate
 
     result = evaluate(args.zip, trials=args.trials, seed=args.seed, csv_path=args.csv, gif_path=args.gif,

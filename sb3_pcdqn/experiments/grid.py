@@ -108,10 +108,10 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
     result = GridResult()
     with folder_lock(out):
         remove_temporaries(out)
+        _check_finished_runs(runs, out)
         todo: list[RunConfig] = []
         for run in runs:
             if is_finished(out / "runs" / run.run_id):
-                check_finished_run(run, out / "runs" / run.run_id)
                 result.skipped.append(run.run_id)
             else:
                 todo.append(run)
@@ -163,9 +163,7 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
         raise ConfigError(f"study {name!r} in the storage holds another grid; pass another --study", key="--study")
     with brief_lock(out):
         remove_temporaries(out)
-        for run in runs:
-            if is_finished(out / "runs" / run.run_id):
-                check_finished_run(run, out / "runs" / run.run_id)
+        _check_finished_runs(runs, out)
         _write_grid_files(grid, out, command)
     result = GridResult()
 
@@ -225,6 +223,13 @@ def check_finished_run(run: RunConfig, run_dir: Path) -> None:
                           f"--out, or delete {run_dir} to run it again", key=run.run_id)
 
 
+def _check_finished_runs(runs: list[RunConfig], out: Path) -> None:
+    """:func:`check_finished_run` for every run of the grid that ``out`` holds finished."""
+    for run in runs:
+        if is_finished(out / "runs" / run.run_id):
+            check_finished_run(run, out / "runs" / run.run_id)
+
+
 def _warn_of_other_runs(out: Path, ids: set[str]) -> None:
     """Say on stderr when the folder holds finished runs this grid does not list (the report counts them)."""
     others = sorted(p.name for p in (out / "runs").iterdir() if p.name not in ids and is_finished(p))
@@ -274,7 +279,8 @@ def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result
                     run_one(run, out / "runs" / run.run_id)
                     result.done.append(run.run_id)
                 except Exception as err:  # a failed run is reported; the grid goes on
-                    _stop_on_output_error(err)
+                    if _is_output_error(err):
+                        raise
                     result.failed[run.run_id] = f"{type(err).__name__}: {err}"
                 bar.update(1)
             return
@@ -288,16 +294,16 @@ def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result
                     future.result()
                     result.done.append(run_id)
                 except Exception as err:
-                    if isinstance(err, OSError) and err.errno in OUTPUT_ERRNOS:
+                    if _is_output_error(err):
                         pool.shutdown(wait=True, cancel_futures=True)  # runs in flight end (or fail) first
-                    _stop_on_output_error(err)
+                        raise
                     result.failed[run_id] = f"{type(err).__name__}: {err}"
                 bar.update(1)
     finally:
         bar.close()
 
 
-def _stop_on_output_error(err: Exception) -> None:
-    """Re-raise ``err`` when the output folder cannot take files (disk full, read-only, no permission)."""
-    if isinstance(err, OSError) and err.errno in OUTPUT_ERRNOS:
-        raise err
+
+def _is_output_error(err: Exception) -> bool:
+    """Whether ``err`` says the output folder cannot take files (disk full, read-only, no permission)."""
+    return isinstance(err, OSError) and err.errno in OUTPUT_ERRNOS

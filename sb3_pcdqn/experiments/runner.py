@@ -82,13 +82,14 @@ def remove_temporaries(folder: Path) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         return []
-    stale = [p for p in folder.iterdir() if _is_temporary(p) and p.is_file()]
+    stale = [p for p in folder.iterdir() if is_temporary(p) and p.is_file()]
     for path in stale:
         path.unlink(missing_ok=True)
     return stale
 
 
-def _is_temporary(path: Path) -> bool:
+def is_temporary(path: Path) -> bool:
+    """A writer's temporary file: ``.NAME.tmp-PID`` (:func:`write_atomic`) or ``.NAME.XXXX.tmp`` (the report's)."""
     return path.name.startswith(".") and (".tmp-" in path.name or path.name.endswith(".tmp"))
 
 
@@ -176,7 +177,7 @@ def _check_run_folder(run_dir: Path) -> None:
     if (run_dir / "config.yaml").is_file():
         return
     for path in run_dir.iterdir():
-        if not _is_temporary(path):
+        if not is_temporary(path):
             raise ValueError(f"{run_dir} is not a run folder (it holds {path.name!r} and no config.yaml); pass a "
                              "new or empty run folder")
 

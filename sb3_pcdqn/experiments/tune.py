@@ -417,15 +417,16 @@ def _hide_password(url: str) -> str:
         return url
 
 
-def _study(tune: TuneConfig, storage: str, name: str, sampler_seed: int | None = None) -> optuna.Study:
-    """The study (created if new) with the file's sampler seeded ``sampler_seed`` (default ``tune.seed``)."""
-    warmup = (tune.base.train.trials // tune.base.train.interval) // 2
-    seed = tune.seed if sampler_seed is None else sampler_seed
-    sampler: optuna.samplers.BaseSampler
+def _sampler(tune: TuneConfig, seed: int) -> optuna.samplers.BaseSampler:
     if tune.sampler == "random":
-        sampler = optuna.samplers.RandomSampler(seed=seed)
-    else:
-        sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=tune.startup_trials)
+        return optuna.samplers.RandomSampler(seed=seed)
+    return optuna.samplers.TPESampler(seed=seed, n_startup_trials=tune.startup_trials)
+
+
+def _study(tune: TuneConfig, storage: str, name: str) -> optuna.Study:
+    """The study (created if new), its sampler seeded ``tune.seed``."""
+    warmup = (tune.base.train.trials // tune.base.train.interval) // 2
+    sampler = _sampler(tune, tune.seed)
     pruner: optuna.pruners.BasePruner = (
         optuna.pruners.MedianPruner(n_startup_trials=tune.startup_trials, n_warmup_steps=warmup)
         if tune.pruner == "median"
@@ -464,8 +465,8 @@ def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0)
 
     tune = load_tune(tune_path)
     try:
-        existing = len(_study(tune, storage, name).get_trials(deepcopy=False))
-        study = _study(tune, storage, name, sampler_seed(tune, index, existing))
+        study = _study(tune, storage, name)
+        study.sampler = _sampler(tune, sampler_seed(tune, index, len(study.get_trials(deepcopy=False))))
         return _work(study, _objective(tune, budget), budget)
     except sqlalchemy.exc.SQLAlchemyError as err:  # e.g. the disk under an embedded study.db is full
         reason = str(getattr(err, "orig", None) or err).splitlines()[0]
@@ -528,10 +529,11 @@ def retry_orphans(study: optuna.Study) -> list[int]:
 
     Only for a study no live process works on (the embedded storage under the folder lock).
     """
-    storage = study._storage
-    # the study's storage is Optuna's cache over the RDB storage; both hand out the retry callback
-    callback = storage.get_heartbeat_stale_trial_callback() if hasattr(storage, "get_heartbeat_stale_trial_callback") \
-        else None
+    from optuna.storages._heartbeat import BaseHeartbeat
+
+    storage = study._storage  # Optuna's cache over the RDB storage; it hands out the RDB's retry callback
+    assert isinstance(storage, BaseHeartbeat)
+    callback = storage.get_heartbeat_stale_trial_callback()
     failed = []
     for trial in study.get_trials(deepcopy=True, states=(optuna.trial.TrialState.RUNNING,)):
         try:
