@@ -7,12 +7,15 @@ finished trial), stops ``learn`` once the budget is reached, and runs the progre
 timestep budget. The progress bar then counts trials.
 
 Mixed into :class:`~sb3_pcdqn.dqn.pcdqn.PCDQN` and into the external baselines :class:`TrialDQN`
-(SB3's ``DQN``) and :class:`TrialQRDQN` (sb3-contrib's ``QRDQN``), which are otherwise unchanged.
+(SB3's ``DQN``) and :class:`TrialQRDQN` (sb3-contrib's ``QRDQN``). The baselines also get
+:class:`FlatReplayMixin`, a replay buffer that never stores padding rows (as PCDQN's never does);
+their algorithms are otherwise unchanged.
 """
 
 from __future__ import annotations
 
 import sys
+import warnings
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -143,12 +146,49 @@ class TrialBudgetMixin:
         )
 
 
-class TrialDQN(TrialBudgetMixin, DQN):
-    """SB3's ``DQN`` with ``learn(total_trials=...)``; the algorithm itself is SB3's, unchanged."""
+class FlatReplayMixin:
+    """The baselines' default replay buffer: padding rows are never stored (put it before the SB3 class).
+
+    SB3's own ``ReplayBuffer`` stores one row per VecEnv slot and step, so on the minefield VecEnv it
+    would hold the padding rows of agents that have left the field (zero observations, ignored actions)
+    and sample them. Without a ``replay_buffer_class`` of the user's, this mixin gives the algorithm
+    :class:`~sb3_pcdqn.dqn.buffers.PrioritizedReplayBuffer` in uniform mode: every real transition
+    stored once, flat, ``buffer_size`` of them, sampled uniformly with replacement (as SB3's buffer
+    samples), n-step returns folded as SB3's ``NStepReplayBuffer`` folds them, and its sampler seeded
+    with the model's seed. The batches have SB3's fields (``discounts`` included), so the algorithm's
+    ``train`` is unchanged; PCDQN's buffer with every flag off is the same storage.
+    """
+
+    replay_buffer_class: Any
+    replay_buffer_kwargs: dict[str, Any]
+    replay_buffer: Any
+    n_steps: int
+    gamma: float
+    seed: int | None
+
+    def _setup_model(self) -> None:
+        if self.replay_buffer_class is not None:  # the user's buffer: SB3's behaviour, padding included
+            super()._setup_model()  # type: ignore[misc]
+            return
+        from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
+
+        self.replay_buffer_class = PrioritizedReplayBuffer
+        self.replay_buffer_kwargs = {"prioritized": False, "n_steps": self.n_steps, "gamma": self.gamma,
+                                     **self.replay_buffer_kwargs}
+        with warnings.catch_warnings():  # SB3 warns that its own n-step set-up is skipped: the buffer folds them
+            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored", category=UserWarning)
+            super()._setup_model()  # type: ignore[misc]
+        self.replay_buffer.seed(self.seed)
 
 
-class TrialQRDQN(TrialBudgetMixin, QRDQN):
-    """sb3-contrib's ``QRDQN`` with ``learn(total_trials=...)``; the algorithm itself is unchanged."""
+class TrialDQN(TrialBudgetMixin, FlatReplayMixin, DQN):
+    """SB3's ``DQN`` with ``learn(total_trials=...)`` and a replay buffer without padding rows
+    (:class:`FlatReplayMixin`); the algorithm itself is SB3's, unchanged."""
+
+
+class TrialQRDQN(TrialBudgetMixin, FlatReplayMixin, QRDQN):
+    """sb3-contrib's ``QRDQN`` with ``learn(total_trials=...)`` and a replay buffer without padding rows
+    (:class:`FlatReplayMixin`); the algorithm itself is unchanged."""
 
 
 class _StopAfterTrials(BaseCallback):

@@ -1,4 +1,4 @@
-"""Shared-policy multiagent VecEnv: every agent of every world is one slot (SPEC section 4).
+"""Shared-policy multiagent VecEnv: every agent of every world is one slot.
 
 ``num_envs = n_worlds * n_agents``; slot ``i`` is agent ``i % n_agents`` of world ``i // n_agents``.
 One policy drives every slot (parameter sharing). The VecEnv holds the pheromone medium.
@@ -25,7 +25,9 @@ order of world within a step), ``world``, ``world_trial``, ``steps``, ``outcomes
 counts ``arrived``, ``hit_mine``, ``collision``, ``timeout`` and ``team_return``.
 
 Episode statistics are built in: do not wrap this VecEnv in ``VecMonitor`` (it would count every
-padding step as an episode).
+padding pseudo-episode as an episode). ``env_is_wrapped(Monitor)`` answers True, as for an env whose
+every slot is Monitor-wrapped, so SB3's ``evaluate_policy`` and ``EvalCallback`` count the agents'
+real episodes only (those whose ``info`` holds ``"episode"``).
 """
 
 from __future__ import annotations
@@ -194,7 +196,15 @@ class MinefieldVecEnv(VecEnv):
         return [result for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._indices(indices)]
+        """True for SB3's ``Monitor`` only: every slot reports Monitor-style ``infos[i]["episode"]`` itself.
+
+        SB3's ``evaluate_policy`` (and so ``EvalCallback``) then counts an episode only where a slot's
+        ``info`` holds ``"episode"``, that is an agent's real episode, never a padding pseudo-episode;
+        and ``VecMonitor`` warns that it would overwrite these statistics.
+        """
+        from stable_baselines3.common.monitor import Monitor
+
+        return [wrapper_class is Monitor for _ in self._indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         from sb3_pcdqn.envs.render import render_world
