@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from cli_helpers import CLI
 
-from sb3_pcdqn.experiments.compare import compare, load_cell
+from sb3_pcdqn.experiments.compare import compare, load_cell, markdown
 
 T_975_1 = 12.706204736174707  # scipy.stats.t.ppf(0.975, 1)
 SD_PAIR = 0.1 * math.sqrt(2)  # sample sd (ddof 1) of two values 0.2 apart
@@ -43,16 +43,16 @@ def test_compare_matches_hand_computation(tmp_path: Path) -> None:
     ref, x = table.to_dict("records")
     assert ref["seeds"] == 2 and x["seeds"] == 2
     # finals: ref [1.0, 0.8], x [0.9, 0.7]
-    assert ref["final_success"] == pytest.approx(0.9)
+    assert ref["final_success_mean"] == pytest.approx(0.9)
     half = T_975_1 * SD_PAIR / math.sqrt(2)
-    assert (ref["final_ci_low"], ref["final_ci_high"]) == pytest.approx((0.0, 1.0))  # 0.9 -+ 1.27, clipped
+    assert (ref["final_success_mean_ci_low"], ref["final_success_mean_ci_high"]) == pytest.approx((0.0, 1.0))  # clipped
     assert half == pytest.approx(1.27062, abs=1e-5)
-    assert x["final_success"] == pytest.approx(0.8)
-    assert ref["diff"] == 0 and math.isnan(ref["p_value"])
-    assert x["diff"] == pytest.approx(-0.1)
+    assert x["final_success_mean"] == pytest.approx(0.8)
+    assert ref["diff_mean"] == 0 and math.isnan(ref["p_value"])
+    assert x["diff_mean"] == pytest.approx(-0.1)
     # resampled means: each cell's takes 3 values with mass 1/4, 1/2, 1/4, so the difference is -0.3 or
     # +0.1 with mass 1/16 each (> 2.5%): the percentile interval is exactly [-0.3, +0.1]
-    assert (x["diff_ci_low"], x["diff_ci_high"]) == pytest.approx((-0.3, 0.1))
+    assert (x["diff_mean_ci_low"], x["diff_mean_ci_high"]) == pytest.approx((-0.3, 0.1))
     # Mann-Whitney, 2 vs 2: U = 1 (0.9 > 0.8 only); exact P(U <= 1) = 2/6, two-sided 2/3
     assert x["p_value"] == pytest.approx(2 / 3)
     # the last half of the intervals (2 and 3): ref means 0.9 and 0.7, sds 0.1414 and 0.1414
@@ -66,6 +66,20 @@ def test_compare_matches_hand_computation(tmp_path: Path) -> None:
     assert (x["peak_success"], x["peak_trial"]) == (pytest.approx(1.0), 200)
     assert ref["final_return"] == pytest.approx(15.0)
     assert x["final_return"] == pytest.approx(5.0)
+
+
+def test_compare_labels_name_the_mean_and_its_t_ci_and_the_bootstrap_ci_of_the_difference(tmp_path: Path) -> None:
+    folder = _write_intervals(tmp_path / "g", CURVES)
+    table = compare([(f"{folder}:ref", load_cell(f"{folder}:ref")), (f"{folder}:x", load_cell(f"{folder}:x"))])
+    assert list(table.columns) == [
+        "cell", "seeds", "final_success_mean", "final_success_mean_ci_low", "final_success_mean_ci_high",
+        "diff_mean", "diff_mean_ci_low", "diff_mean_ci_high", "p_value", "late_success", "late_std",
+        "peak_success", "peak_trial", "final_return"]
+    header = markdown(table).splitlines()[0].strip("| ").split(" | ")
+    assert header[2:4] == ["final success, mean [95% t CI]", "diff of means vs first [95% bootstrap CI]"]
+    assert not any("IQM" in h for h in header)
+    # x: mean 0.8 with its t CI 0.8 -+ 1.27 clipped to [0, 1]; difference of means -0.1, bootstrap [-0.3, +0.1]
+    assert markdown(table).splitlines()[3].split(" | ")[2:4] == ["80.0 [0.0, 100.0]", "-10.0 [-30.0, +10.0]"]
 
 
 def test_a_folder_alone_names_its_only_cell(tmp_path: Path) -> None:
@@ -87,7 +101,7 @@ def test_cli_prints_the_table_and_writes_the_csv(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
-    assert lines[0].startswith("| cell | seeds | final success [95% CI] | diff vs first")
+    assert lines[0].startswith("| cell | seeds | final success, mean [95% t CI] | diff of means vs first [95% ")
     assert lines[3].startswith(f"| {folder}:x | 2 | 80.0 [") and "| -10.0 [-30.0, +10.0] | 0.667 |" in lines[3]
     assert list(pd.read_csv(out)["cell"]) == [f"{folder}:ref", f"{folder}:x"]
     bad = subprocess.run(CLI + ["compare", f"{folder}:nope"], capture_output=True, text=True, timeout=120)

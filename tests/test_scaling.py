@@ -9,7 +9,9 @@ import matplotlib.image
 import pandas as pd
 import pytest
 import yaml
+from matplotlib.figure import Figure
 
+from sb3_pcdqn.experiments import scaling
 from sb3_pcdqn.experiments.report import write_report
 
 HEADER = "trial,world,steps,arrived,hit_mine,collision,timeout,team_return"
@@ -53,26 +55,26 @@ def grid(tmp_path: Path) -> Path:
 def test_scaling_csv_matches_hand_computation(grid: Path) -> None:
     paths = write_report(grid)
     table = pd.read_csv(paths["scaling"])
-    assert list(table.columns) == ["variant", "env.n_agents", "env.pheromone", "seeds", "final_success",
-                                   "final_success_ci", "wall_time_s", "agent_steps_per_s", "steps_per_s",
-                                   "us_per_agent_step"]
+    assert list(table.columns) == ["variant", "env.n_agents", "env.pheromone", "seeds", "final_success_mean",
+                                   "final_success_mean_ci_half_width", "wall_time_s", "agent_steps_per_s",
+                                   "steps_per_s", "us_per_agent_step"]
     rows = {(r["env.n_agents"], bool(r["env.pheromone"])): r for r in table.to_dict("records")}
     half = T_975_1 * 0.25 / 2**0.5 / 2**0.5  # sd of two values 0.25 apart = 0.25 / sqrt 2; / sqrt(n = 2)
     assert rows[(2, True)]["seeds"] == 2
-    assert rows[(2, True)]["final_success"] == pytest.approx(0.625)
-    assert rows[(2, True)]["final_success_ci"] == pytest.approx(half)
+    assert rows[(2, True)]["final_success_mean"] == pytest.approx(0.625)
+    assert rows[(2, True)]["final_success_mean_ci_half_width"] == pytest.approx(half)
     assert rows[(2, True)]["wall_time_s"] == pytest.approx(15.0)
     assert rows[(2, True)]["agent_steps_per_s"] == pytest.approx(45.0)
     assert rows[(2, True)]["steps_per_s"] == pytest.approx(22.5)
     assert rows[(2, True)]["us_per_agent_step"] == pytest.approx(1e6 / 45)
-    assert rows[(4, True)]["final_success"] == pytest.approx(0.875)
-    assert rows[(4, True)]["final_success_ci"] == pytest.approx(half)
+    assert rows[(4, True)]["final_success_mean"] == pytest.approx(0.875)
+    assert rows[(4, True)]["final_success_mean_ci_half_width"] == pytest.approx(half)
     assert rows[(4, True)]["wall_time_s"] == pytest.approx(25.0)
     assert rows[(4, True)]["agent_steps_per_s"] == pytest.approx(90.0)
     assert rows[(4, True)]["steps_per_s"] == pytest.approx(18.75)
     assert rows[(2, False)]["seeds"] == 1
-    assert rows[(2, False)]["final_success"] == pytest.approx(0.5)
-    assert rows[(2, False)]["final_success_ci"] == 0.0
+    assert rows[(2, False)]["final_success_mean"] == pytest.approx(0.5)
+    assert rows[(2, False)]["final_success_mean_ci_half_width"] == 0.0
     assert rows[(2, False)]["agent_steps_per_s"] == pytest.approx(20.0)
     image = matplotlib.image.imread(paths["scaling_plot"])
     assert image.shape[0] > 300 and image.shape[1] > 600
@@ -92,3 +94,25 @@ def test_a_run_without_timing_is_named(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"runs/c: run.json"):
         write_report(tmp_path)
     assert not (tmp_path / "scaling.csv").exists()
+
+
+def test_the_success_panel_says_mean_over_seeds_and_t_ci(grid: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    labels: list[str] = []
+
+    def keep_labels(fig: Figure, path: str | Path) -> Path:
+        labels.extend(ax.get_ylabel() for ax in fig.axes)
+        return Path(path)
+
+    monkeypatch.setattr(scaling, "_save", keep_labels)
+    write_report(grid)
+    assert labels == ["final success (mean over seeds, 95% t CI)", "training agent-steps / s"]
+
+
+def test_a_report_from_intervals_leaves_the_scaling_files_alone(grid: Path) -> None:
+    paths = write_report(grid)
+    before = {key: paths[key].read_bytes() for key in ("scaling", "scaling_plot", "summary")}
+    for run_json in grid.glob("runs/*/run.json"):
+        run_json.unlink()  # without them the scaling table cannot be made
+    rebuilt = write_report(grid, from_intervals=True)
+    assert sorted(rebuilt) == ["fig8", "fig9", "summary", "summary_md"]
+    assert {key: paths[key].read_bytes() for key in before} == before

@@ -4,22 +4,32 @@ A cell is named ``DIR:VARIANT``: the grid output folder ``DIR`` (its ``intervals
 ``grid`` or ``report``) and a value of its ``variant`` axis; ``DIR`` alone names a folder's only
 cell. The first cell named is the reference. Per cell, over its seeds:
 
-=======================  ============================================================================
-``seeds``                runs of the cell
-``final_success``        mean of the seeds' last-interval success
-``final_ci_low/high``    its t-based 95% CI, ``mean +- t(0.975, n-1) * sd / sqrt(n)``, clipped to [0, 1]
-``diff``                 ``final_success`` minus the reference's (0 for the reference)
-``diff_ci_low/high``     95% percentile-bootstrap CI of that difference: 10,000 resamples of each
-                         cell's seeds with replacement, a fixed seed (:data:`BOOTSTRAP_SEED`)
-``p_value``              two-sided Mann-Whitney U test of the two cells' final successes (empty for
-                         the reference)
-``late_success``         mean over seeds of the mean success over the last half of the intervals
-``late_std``             mean over seeds of the standard deviation (ddof 1) of the success over the
-                         last half of the intervals: how much a seed still swings once trained
-``peak_success``         the highest point of the mean-over-seeds success curve ...
-``peak_trial``           ... and the trials done at it (the first, on a tie)
-``final_return``         mean over seeds of the accumulated team return at the last interval
-=======================  ============================================================================
+==================================  ================================================================
+``seeds``                           runs of the cell
+``final_success_mean``              mean of the seeds' last-interval success
+``final_success_mean_ci_low/high``  its t-based 95% CI, ``mean +- t(0.975, n-1) * sd / sqrt(n)``,
+                                    clipped to [0, 1]
+``diff_mean``                       ``final_success_mean`` minus the reference's (0 for the
+                                    reference)
+``diff_mean_ci_low/high``           95% percentile-bootstrap CI of that difference of means: 10,000
+                                    resamples of each cell's seeds with replacement, a fixed seed
+                                    (:data:`BOOTSTRAP_SEED`)
+``p_value``                         two-sided Mann-Whitney U test of the two cells' final successes
+                                    (empty for the reference)
+``late_success``                    mean over seeds of the mean success over the last half of the
+                                    intervals
+``late_std``                        mean over seeds of the standard deviation (ddof 1) of the
+                                    success over the last half of the intervals: how much a seed
+                                    still swings once trained
+``peak_success``                    the highest point of the mean-over-seeds success curve ...
+``peak_trial``                      ... and the trials done at it (the first, on a tie)
+``final_return``                    mean over seeds of the accumulated team return at the last
+                                    interval
+==================================  ================================================================
+
+The final success here is the *mean* over seeds with its t CI; a report's ``summary.csv``
+(:mod:`.report`) gives the IQM over seeds with its bootstrap CI (``final_success_iqm``). With fewer
+than 4 seeds the IQM is the mean, but the two intervals still differ.
 """
 
 from __future__ import annotations
@@ -35,9 +45,12 @@ from scipy import stats
 
 from sb3_pcdqn.experiments.report import _cell_axes, _t_half_width
 
-COMPARE_COLUMNS = ("cell", "seeds", "final_success", "final_ci_low", "final_ci_high", "diff", "diff_ci_low",
-                   "diff_ci_high", "p_value", "late_success", "late_std", "peak_success", "peak_trial",
-                   "final_return")
+COMPARE_COLUMNS = ("cell", "seeds", "final_success_mean", "final_success_mean_ci_low", "final_success_mean_ci_high",
+                   "diff_mean", "diff_mean_ci_low", "diff_mean_ci_high", "p_value", "late_success", "late_std",
+                   "peak_success", "peak_trial", "final_return")
+HEADERS = ("cell", "seeds", "final success, mean [95% t CI]", "diff of means vs first [95% bootstrap CI]", "p (MWU)",
+           "late success", "late std", "peak (trials)", "final return")
+"""The header of :func:`markdown`'s table."""
 BOOTSTRAP_SEED = 20_240_618
 BOOTSTRAP_RESAMPLES = 10_000
 
@@ -78,12 +91,12 @@ def compare(cells: Sequence[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
         rows.append({
             "cell": name,
             "seeds": len(final),
-            "final_success": float(final.mean()),
-            "final_ci_low": low,
-            "final_ci_high": high,
-            "diff": float(final.mean() - reference.mean()),
-            "diff_ci_low": diff_low,
-            "diff_ci_high": diff_high,
+            "final_success_mean": float(final.mean()),
+            "final_success_mean_ci_low": low,
+            "final_success_mean_ci_high": high,
+            "diff_mean": float(final.mean() - reference.mean()),
+            "diff_mean_ci_low": diff_low,
+            "diff_mean_ci_high": diff_high,
             "p_value": math.nan if final is reference else _mann_whitney(final, reference),
             "late_success": float(late["mean"].mean()),
             "late_std": float(late["std"].mean()),
@@ -109,11 +122,13 @@ def _late(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def _t_interval(values: np.ndarray) -> tuple[float, float]:
+    """The t-based 95% CI of the mean of ``values``, clipped to [0, 1]."""
     mean, half = float(values.mean()), _t_half_width(values)
     return max(0.0, mean - half), min(1.0, mean + half)
 
 
 def _bootstrap_diff(values: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """The 95% percentile-bootstrap CI of ``mean(values) - mean(reference)``, each resampled on its own."""
     rng = np.random.default_rng(BOOTSTRAP_SEED)
     a = values[rng.integers(0, len(values), size=(BOOTSTRAP_RESAMPLES, len(values)))].mean(axis=1)
     b = reference[rng.integers(0, len(reference), size=(BOOTSTRAP_RESAMPLES, len(reference)))].mean(axis=1)
@@ -128,9 +143,12 @@ def _mann_whitney(values: np.ndarray, reference: np.ndarray) -> float:
 
 
 def markdown(table: pd.DataFrame) -> str:
-    """The comparison as a Markdown table (rates in percent, one decimal)."""
-    header = ["cell", "seeds", "final success [95% CI]", "diff vs first [95% CI]", "p (MWU)", "late success",
-              "late std", "peak (trials)", "final return"]
+    """The comparison as a Markdown table (rates in percent, one decimal), header :data:`HEADERS`.
+
+    Its final success is the mean over seeds with its t CI, its difference the difference of means
+    with its bootstrap CI (module doc).
+    """
+    header = list(HEADERS)
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
 
     def pct(value: float) -> str:
@@ -140,8 +158,10 @@ def markdown(table: pd.DataFrame) -> str:
         p: Any = row["p_value"]
         cells = [
             str(row["cell"]), str(row["seeds"]),
-            f"{pct(row['final_success'])} [{pct(row['final_ci_low'])}, {pct(row['final_ci_high'])}]",
-            f"{100 * row['diff']:+.1f} [{100 * row['diff_ci_low']:+.1f}, {100 * row['diff_ci_high']:+.1f}]",
+            f"{pct(row['final_success_mean'])} [{pct(row['final_success_mean_ci_low'])}, "
+            f"{pct(row['final_success_mean_ci_high'])}]",
+            f"{100 * row['diff_mean']:+.1f} [{100 * row['diff_mean_ci_low']:+.1f}, "
+            f"{100 * row['diff_mean_ci_high']:+.1f}]",
             "" if math.isnan(p) else f"{p:.3g}",
             pct(row["late_success"]), pct(row["late_std"]),
             f"{pct(row['peak_success'])} ({row['peak_trial']})", f"{row['final_return']:.1f}",

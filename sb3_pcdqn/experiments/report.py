@@ -14,6 +14,11 @@ read. :func:`write_report` writes, each file atomically:
                                   (:mod:`.scaling`)
 ================================  ============================================================
 
+The files after ``intervals.csv`` are computed from its CSV text as written, read back. So
+``write_report(DIR, from_intervals=True)`` rebuilds summary.csv, summary.md and the two figures, with
+the same bytes, in a folder that keeps ``intervals.csv`` but not the run folders (``reports/paper/``);
+the scaling files need each run's ``run.json`` and are not rebuilt.
+
 A *cell* is one point of the grid without its seed (e.g. ``{variant: pcdqn}``); its runs, one per
 seed, are the samples of every statistic below.
 
@@ -25,15 +30,17 @@ Rules behind the numbers
     - *IQM* (interquartile mean) of the seeds' final success: ``scipy.stats.trim_mean(x, 0.25)``,
       which drops ``floor(0.25 * n)`` values from each end and averages the rest: the middle two of
       4 seeds, the middle 6 of 10; with fewer than 4 seeds it is the plain mean.
-    - *95% CI* of that IQM: percentile bootstrap, 10,000 resamples of the seeds with replacement,
-      from a numpy Generator with the fixed seed :data:`BOOTSTRAP_SEED` (one fresh generator per
-      cell), so a report of the same runs is byte-identical.
-    - *Bands in the plots*: the t-based 95% confidence interval of the mean over seeds,
-      ``mean +- t(0.975, n - 1) * sd / sqrt(n)`` (clipped to [0, 1] for rates); none with one seed.
+    - *95% bootstrap CI* of that IQM: percentile bootstrap, 10,000 resamples of the seeds with
+      replacement, from a numpy Generator with the fixed seed :data:`BOOTSTRAP_SEED` (one fresh
+      generator per cell), so a report of the same runs is byte-identical.
+    - *Bands in the plots* (:data:`BAND_LABEL`): the t-based 95% confidence interval of the mean over
+      seeds, ``mean +- t(0.975, n - 1) * sd / sqrt(n)`` (clipped to [0, 1] for rates); none with one
+      seed.
 """
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import tempfile
@@ -56,11 +63,13 @@ from sb3_pcdqn.experiments.runner import DONE, TRIAL_COLUMNS, named_error
 __all__ = [
     "Run",
     "load_runs",
+    "has_finished_runs",
     "interval_table",
     "summary_table",
     "summary_markdown",
     "plot_outcomes",
     "plot_accumulated_reward",
+    "read_intervals",
     "write_report",
 ]
 
@@ -72,8 +81,9 @@ RATES = {"success": "arrived", "hit_mine": "hit_mine", "timeout": "timeout", "co
 INTERVAL_COLUMNS = ("interval", "trial_start", "trial_end", *RATES, "mean_team_return", "accumulated_return")
 """Columns of the interval table after ``run_id``, the cell axes and ``seed``."""
 
-SUMMARY_COLUMNS = ("seeds", "trials_to_90", "seeds_at_90", "final_success", "final_success_ci_low",
-                   "final_success_ci_high", "final_hit_mine", "final_collision", "final_timeout", "final_team_return")
+SUMMARY_COLUMNS = ("seeds", "trials_to_90", "seeds_at_90", "final_success_iqm", "final_success_iqm_ci_low",
+                   "final_success_iqm_ci_high", "final_hit_mine", "final_collision", "final_timeout",
+                   "final_team_return")
 """Columns of the summary table after the cell axes."""
 
 SUCCESS_TARGET = 0.9
@@ -82,6 +92,11 @@ BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 20_240_617
 CI_LEVEL = 0.95
 FLOAT_FORMAT = "%.10g"  # CSV floats: deterministic, exact for the rates of any practical interval
+
+SUCCESS_HEADER = "final success, IQM [95% bootstrap CI]"
+"""The summary.md header of the final success column: the IQM over seeds, its percentile-bootstrap CI."""
+BAND_LABEL = "mean over seeds, 95% t CI"
+"""What a line and its band in the plots are (module rules)."""
 
 _RESERVED = {"run_id", "seed", *INTERVAL_COLUMNS, *SUMMARY_COLUMNS}
 _TOLERANCE = 1e-9  # success >= 0.9 survives a round trip through the CSV
@@ -250,18 +265,18 @@ def summary_table(intervals: pd.DataFrame) -> pd.DataFrame:
 
     The cell axes are the columns between ``run_id`` and ``seed``. Columns: the cell axes, then
 
-    =========================  ====================================================================
-    ``seeds``                  number of runs of the cell
-    ``trials_to_90``           median over seeds of the trials to reach 90% success (module rules)
-    ``seeds_at_90``            seeds that reached 90% success in some interval
-    ``final_success``          IQM over seeds of the last interval's success
-    ``final_success_ci_low``   95% percentile-bootstrap CI of that IQM, lower bound
-    ``final_success_ci_high``  ... upper bound
-    ``final_hit_mine``         mean over seeds of the last interval's hit_mine
-    ``final_collision``        mean over seeds of the last interval's collision
-    ``final_timeout``          mean over seeds of the last interval's timeout
-    ``final_team_return``      mean over seeds of the last interval's mean_team_return
-    =========================  ====================================================================
+    =============================  ================================================================
+    ``seeds``                      number of runs of the cell
+    ``trials_to_90``               median over seeds of the trials to reach 90% success (module rules)
+    ``seeds_at_90``                seeds that reached 90% success in some interval
+    ``final_success_iqm``          IQM over seeds of the last interval's success
+    ``final_success_iqm_ci_low``   95% percentile-bootstrap CI of that IQM, lower bound
+    ``final_success_iqm_ci_high``  ... upper bound
+    ``final_hit_mine``             mean over seeds of the last interval's hit_mine
+    ``final_collision``            mean over seeds of the last interval's collision
+    ``final_timeout``              mean over seeds of the last interval's timeout
+    ``final_team_return``          mean over seeds of the last interval's mean_team_return
+    =============================  ================================================================
 
     A seed's last interval is its own last complete one. Cells keep their order of first appearance.
     """
@@ -279,9 +294,9 @@ def summary_table(intervals: pd.DataFrame) -> pd.DataFrame:
             "seeds": len(last),
             "trials_to_90": _median_trials(np.where(np.isnan(reach), np.inf, reach)),
             "seeds_at_90": int(np.count_nonzero(~np.isnan(reach))),
-            "final_success": float(stats.trim_mean(final_success, IQM_PROPORTION)),
-            "final_success_ci_low": low,
-            "final_success_ci_high": high,
+            "final_success_iqm": float(stats.trim_mean(final_success, IQM_PROPORTION)),
+            "final_success_iqm_ci_low": low,
+            "final_success_iqm_ci_high": high,
             "final_hit_mine": float(last["hit_mine"].mean()),
             "final_collision": float(last["collision"].mean()),
             "final_timeout": float(last["timeout"].mean()),
@@ -339,14 +354,13 @@ def summary_markdown(summary: pd.DataFrame) -> str:
 
     One row per cell, the cell axes that differ between cells first (all of them for one cell), then
     seeds, trials to 90% (median over seeds; "not reached" when that median is empty) with the number
-    of seeds that got there, the IQM of
-    the final success with its 95% bootstrap CI, and the mean final hit-mine, collision and timeout
-    rates, as percentages with one decimal.
+    of seeds that got there, the IQM of the final success with its 95% percentile-bootstrap CI
+    (header :data:`SUCCESS_HEADER`), and the mean final hit-mine, collision and timeout rates, as
+    percentages with one decimal.
     """
     axes = list(summary.columns[: list(summary.columns).index("seeds")])
     varying = [a for a in axes if summary[a].nunique(dropna=False) > 1] or axes
-    header = [*varying, "seeds", "trials to 90% (seeds there)", "final success [95% CI]", "hit mine", "collision",
-              "timeout"]
+    header = [*varying, "seeds", "trials to 90% (seeds there)", SUCCESS_HEADER, "hit mine", "collision", "timeout"]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
 
     def pct(value: float) -> str:
@@ -357,8 +371,8 @@ def summary_markdown(summary: pd.DataFrame) -> str:
         cells = [str(_plain(row[a])) for a in varying] + [
             str(int(row["seeds"])),
             ("not reached" if reach is None or math.isnan(reach) else f"{reach:g}") + f" ({int(row['seeds_at_90'])})",
-            f"{pct(row['final_success'])} [{100 * row['final_success_ci_low']:.1f}, "
-            f"{100 * row['final_success_ci_high']:.1f}]",
+            f"{pct(row['final_success_iqm'])} [{100 * row['final_success_iqm_ci_low']:.1f}, "
+            f"{100 * row['final_success_iqm_ci_high']:.1f}]",
             pct(row["final_hit_mine"]), pct(row["final_collision"]), pct(row["final_timeout"]),
         ]
         lines.append("| " + " | ".join(cells) + " |")
@@ -429,7 +443,7 @@ def plot_accumulated_reward(intervals: pd.DataFrame, path: str | Path) -> Path:
     ax.set_xlim(0, intervals["trial_end"].max())
     ax.set_xlabel("trials", fontsize=_FONT + 1)
     ax.set_ylabel("accumulated team return", fontsize=_FONT + 1)
-    ax.set_title("accumulated reward (mean over seeds, 95% CI)", fontsize=_FONT + 1)
+    ax.set_title(f"accumulated reward ({BAND_LABEL})", fontsize=_FONT + 1)
     _style_axes(ax)
     if len(cells) > 3:  # beside the axes: many lines would hide behind a legend inside them
         fig.legend(*ax.get_legend_handles_labels(), loc="outside right center", fontsize=_FONT, frameon=False)
@@ -487,7 +501,8 @@ def _save(fig: Figure, path: str | Path) -> Path:
 # --- 5. The report ---------------------------------------------------------------------------------------
 
 
-def write_report(out_dir: str | Path, dest: str | Path | None = None) -> dict[str, Path]:
+def write_report(out_dir: str | Path, dest: str | Path | None = None, *,
+                 from_intervals: bool = False) -> dict[str, Path]:
     """Write the report of the grid folder ``out_dir`` into ``dest`` (default ``out_dir``); returns the paths.
 
     Keys: ``intervals`` (intervals.csv), ``summary`` (summary.csv), ``summary_md`` (summary.md),
@@ -497,39 +512,89 @@ def write_report(out_dir: str | Path, dest: str | Path | None = None) -> dict[st
     a temporary file in its folder and moved into place, so a reader never sees half a file. CSV
     floats use :data:`FLOAT_FORMAT` and empty fields for NaN; two reports of the same runs give the same bytes.
 
-    Raises ``ValueError`` when ``out_dir`` has no finished runs, or none with a complete interval.
+    With ``from_intervals`` the report is rebuilt from ``out_dir/intervals.csv`` alone (:func:`read_intervals`),
+    whatever run folders there are: it writes summary.csv, summary.md, fig8 and fig9, the same bytes as
+    the report of the runs that wrote that intervals.csv, and leaves intervals.csv and any scaling
+    files as they are (those need each run's ``run.json``).
+
+    Raises ``ValueError`` when ``out_dir`` has no finished runs, or none with a complete interval; with
+    ``from_intervals``, when its intervals.csv is missing or malformed.
     """
     out_dir = Path(out_dir)
-    runs = load_runs(out_dir)
-    if not runs:
-        raise ValueError(f"no finished runs in {out_dir}")
-    intervals = interval_table(runs)
-    if intervals.empty:
-        raise ValueError(f"no complete interval of trials in the finished runs of {out_dir}")
+    if from_intervals:
+        text = None
+        intervals = read_intervals(out_dir / "intervals.csv")
+    else:
+        runs = load_runs(out_dir)
+        if not runs:
+            raise ValueError(f"no finished runs in {out_dir}")
+        table = interval_table(runs)
+        if table.empty:
+            raise ValueError(f"no complete interval of trials in the finished runs of {out_dir}")
+        text = table.to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+        intervals = pd.read_csv(io.StringIO(text))  # as read back from the file: see the module doc
     summary = summary_table(intervals)
 
     folder = Path(dest) if dest is not None else out_dir
     folder.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "intervals": folder / "intervals.csv",
-        "summary": folder / "summary.csv",
-        "summary_md": folder / "summary.md",
-        "fig8": folder / "fig8_outcomes.png",
-        "fig9": folder / "fig9_accumulated_reward.png",
-    }
-    _write_atomic(paths["intervals"], lambda tmp: _write_csv(intervals, tmp))
+    paths = {"intervals": folder / "intervals.csv"} if text is not None else {}
+    paths.update(summary=folder / "summary.csv", summary_md=folder / "summary.md",
+                 fig8=folder / "fig8_outcomes.png", fig9=folder / "fig9_accumulated_reward.png")
+    if text is not None:
+        _write_atomic(paths["intervals"], lambda tmp: tmp.write_text(text, encoding="utf-8"))
     _write_atomic(paths["summary"], lambda tmp: _write_csv(summary, tmp))
     _write_atomic(paths["summary_md"], lambda tmp: tmp.write_text(summary_markdown(summary)))
     _write_atomic(paths["fig8"], lambda tmp: plot_outcomes(intervals, tmp))
     _write_atomic(paths["fig9"], lambda tmp: plot_accumulated_reward(intervals, tmp))
     from sb3_pcdqn.experiments import scaling  # it draws with this module's helpers
 
-    if scaling.has_scaling_axis(intervals):
-        table = scaling.scaling_table(out_dir, intervals)
+    if not from_intervals and scaling.has_scaling_axis(intervals):
+        scaled = scaling.scaling_table(out_dir, intervals)
         paths["scaling"], paths["scaling_plot"] = folder / "scaling.csv", folder / "scaling.png"
-        _write_atomic(paths["scaling"], lambda tmp: _write_csv(table, tmp))
-        _write_atomic(paths["scaling_plot"], lambda tmp: scaling.plot_scaling(table, tmp))
+        _write_atomic(paths["scaling"], lambda tmp: _write_csv(scaled, tmp))
+        _write_atomic(paths["scaling_plot"], lambda tmp: scaling.plot_scaling(scaled, tmp))
     return paths
+
+
+def has_finished_runs(out_dir: str | Path) -> bool:
+    """Whether the grid folder ``out_dir`` has a finished run (a ``runs/<run_id>/DONE`` marker), without reading any."""
+    runs_dir = Path(out_dir) / "runs"
+    return runs_dir.is_dir() and any((p / DONE).is_file() for p in runs_dir.iterdir())
+
+
+def read_intervals(path: str | Path) -> pd.DataFrame:
+    """The interval table in the CSV file ``path``, as :func:`write_report` writes it, checked.
+
+    The header must be ``run_id``, the cell axes, ``seed``, then :data:`INTERVAL_COLUMNS`; ``seed`` and
+    those columns must be numbers in every row, and each ``run_id`` one cell and seed. Raises a one-line
+    ``ValueError`` naming ``path`` when the file is missing, unreadable, empty or malformed.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file (a report rebuilt from intervals needs it)")
+    try:
+        frame = pd.read_csv(path)
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as error:
+        reason = " ".join(str(error).split()) or type(error).__name__
+        raise ValueError(f"{path}: not a readable CSV file ({reason})") from None
+    columns = [str(c) for c in frame.columns]
+    expected = f"run_id, the cell axes, seed, {', '.join(INTERVAL_COLUMNS)}"
+    if columns[:1] != ["run_id"] or "seed" not in columns or \
+            tuple(columns[columns.index("seed") + 1 :]) != INTERVAL_COLUMNS:
+        raise ValueError(f"{path}: header is {', '.join(columns)}; expected {expected}")
+    axes = _cell_axes(frame)
+    clash = sorted(set(axes) & _RESERVED)
+    if clash:
+        raise ValueError(f"{path}: cell axes {', '.join(clash)} clash with report columns")
+    if frame.empty:
+        raise ValueError(f"{path}: no intervals, only a header")
+    for column in ("run_id", "seed", *INTERVAL_COLUMNS):
+        values = frame[column]
+        if values.isna().any() or (column != "run_id" and not pd.api.types.is_numeric_dtype(values)):
+            raise ValueError(f"{path}: column {column} has empty or non-numeric values")
+    if (frame.groupby("run_id")[[*axes, "seed"]].nunique(dropna=False).to_numpy() > 1).any():
+        raise ValueError(f"{path}: a run_id has rows of more than one cell or seed")
+    return frame
 
 
 def _write_csv(frame: pd.DataFrame, path: Path) -> None:

@@ -7,16 +7,21 @@ number of agents.
 
 Columns of ``scaling.csv`` after the cell axes (statistics over the cell's seeds):
 
-=====================  =========================================================================
-``seeds``              runs of the cell
-``final_success``      mean of the seeds' last-interval success
-``final_success_ci``   half-width of its t-based 95% CI, ``t(0.975, n-1) * sd / sqrt(n)`` (0 for 1 seed)
-``wall_time_s``        mean training wall time of a run (``run.json``), learning included
-``agent_steps_per_s``  mean of ``timesteps / wall_time_s``: agent slots stepped per second of training
-``steps_per_s``        ``agent_steps_per_s / (n_worlds * n_agents)``: VecEnv steps (one gradient step
-                       each with the default ``train_freq=1``) per second
-``us_per_agent_step``  ``1e6 / agent_steps_per_s``
-=====================  =========================================================================
+====================================  ==========================================================
+``seeds``                             runs of the cell
+``final_success_mean``                mean of the seeds' last-interval success (not the IQM of
+                                      ``summary.csv``'s ``final_success_iqm``)
+``final_success_mean_ci_half_width``  half-width of the t-based 95% CI of that mean,
+                                      ``t(0.975, n-1) * sd / sqrt(n)`` (0 for 1 seed)
+``wall_time_s``                       mean training wall time of a run (``run.json``), learning
+                                      included
+``agent_steps_per_s``                 mean of ``timesteps / wall_time_s``: agent slots stepped per
+                                      second of training
+``steps_per_s``                       ``agent_steps_per_s / (n_worlds * n_agents)``: VecEnv steps
+                                      (one gradient step each with the default ``train_freq=1``)
+                                      per second
+``us_per_agent_step``                 ``1e6 / agent_steps_per_s``
+====================================  ==========================================================
 
 Wall times come from the machine that ran the grid, with as many runs at once as ``--jobs``: compare
 them within one report, not across machines.
@@ -33,11 +38,11 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from sb3_pcdqn.experiments.report import _cell_axes, _figure, _plain, _save, _style_axes, _t_half_width
+from sb3_pcdqn.experiments.report import BAND_LABEL, _cell_axes, _figure, _plain, _save, _style_axes, _t_half_width
 
 AXIS = "env.n_agents"
-SCALING_COLUMNS = ("seeds", "final_success", "final_success_ci", "wall_time_s", "agent_steps_per_s",
-                   "steps_per_s", "us_per_agent_step")
+SCALING_COLUMNS = ("seeds", "final_success_mean", "final_success_mean_ci_half_width", "wall_time_s",
+                   "agent_steps_per_s", "steps_per_s", "us_per_agent_step")
 
 
 def has_scaling_axis(intervals: pd.DataFrame) -> bool:
@@ -65,8 +70,8 @@ def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
         rows.append({
             **cell,
             "seeds": len(frame),
-            "final_success": float(success.mean()),
-            "final_success_ci": _t_half_width(success),
+            "final_success_mean": float(success.mean()),
+            "final_success_mean_ci_half_width": _t_half_width(success),
             "wall_time_s": float(wall.mean()),
             "agent_steps_per_s": mean_rate,
             "steps_per_s": float((agent_steps / slots).mean()),
@@ -90,8 +95,9 @@ def _timing(run_dir: Path) -> tuple[float, float, float]:
 
 
 def plot_scaling(table: pd.DataFrame, path: str | Path) -> Path:
-    """Two panels against the number of agents (log2 x axis): final success with its 95% CI, and
-    training throughput in agent-steps/s (log y axis); a line per combination of the other axes."""
+    """Two panels against the number of agents (log2 x axis): final success, the mean over seeds with
+    its t-based 95% CI as error bars, and training throughput in agent-steps/s (log y axis); a line
+    per combination of the other axes."""
     others = [c for c in table.columns[: list(table.columns).index("seeds")] if c != AXIS]
     varying = [a for a in others if table[a].nunique(dropna=False) > 1] or others
     fig = _figure(figsize=(8.4, 3.6))
@@ -108,8 +114,8 @@ def plot_scaling(table: pd.DataFrame, path: str | Path) -> Path:
         colour, style = f"C{i % 10}", styles[(i // 10) % len(styles)]
         if "env.pheromone" in cell and len(groups) > 1:
             style = "-" if cell["env.pheromone"] else "--"
-        left.errorbar(x, frame["final_success"], yerr=frame["final_success_ci"], color=colour, linestyle=style,
-                      marker="o", markersize=3, linewidth=1.2, capsize=2, label=label)
+        left.errorbar(x, frame["final_success_mean"], yerr=frame["final_success_mean_ci_half_width"], color=colour,
+                      linestyle=style, marker="o", markersize=3, linewidth=1.2, capsize=2, label=label)
         right.plot(x, frame["agent_steps_per_s"], color=colour, linestyle=style, marker="o", markersize=3,
                    linewidth=1.2, label=label)
     for ax in (left, right):
@@ -118,7 +124,7 @@ def plot_scaling(table: pd.DataFrame, path: str | Path) -> Path:
         ax.set_xlabel("agents", fontsize=9)
         _style_axes(ax)
     left.set_ylim(-0.02, 1.02)
-    left.set_ylabel("final success (mean, 95% CI)", fontsize=9)
+    left.set_ylabel(f"final success ({BAND_LABEL})", fontsize=9)
     right.set_yscale("log")
     right.set_ylabel("training agent-steps / s", fontsize=9)
     handles, labels = left.get_legend_handles_labels()
