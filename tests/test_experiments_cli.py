@@ -33,8 +33,8 @@ RUN_FILES = {"config.yaml", "trials.csv", "model.zip", "run.json", "DONE"}
 # report.py: run_id, the cell axes (here: variant), seed, then INTERVAL_COLUMNS / the cell axes, then SUMMARY_COLUMNS
 INTERVALS_HEADER = ("run_id,variant,seed,interval,trial_start,trial_end,success,hit_mine,timeout,collision,"
                     "mean_team_return,accumulated_return")
-SUMMARY_HEADER = ("variant,seeds,trials_to_90,seeds_at_90,final_success,final_success_ci_low,final_success_ci_high,"
-                  "final_hit_mine,final_collision,final_timeout,final_team_return")
+SUMMARY_HEADER = ("variant,seeds,trials_to_90,seeds_at_90,final_success_iqm,final_success_iqm_ci_low,"
+                  "final_success_iqm_ci_high,final_hit_mine,final_collision,final_timeout,final_team_return")
 REPORT_FILES = ("intervals.csv", "summary.csv", "fig8_outcomes.png", "fig9_accumulated_reward.png")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 OUTCOMES = ("arrived", "hit_mine", "collision", "timeout")
@@ -183,8 +183,9 @@ def test_report_csvs_have_the_documented_columns_and_values(smoke: dict[str, Any
         assert int(row["seeds"]) == 2
         last = [float(r["success"]) for r in intervals
                 if r["variant"] == row["variant"] and int(r["interval"]) == TRIALS // INTERVAL - 1]
-        assert float(row["final_success"]) == pytest.approx(sum(last) / 2, abs=1e-9)  # IQM of 2 = mean
-        assert float(row["final_success_ci_low"]) <= float(row["final_success"]) <= float(row["final_success_ci_high"])
+        assert float(row["final_success_iqm"]) == pytest.approx(sum(last) / 2, abs=1e-9)  # IQM of 2 = mean
+        assert (float(row["final_success_iqm_ci_low"]) <= float(row["final_success_iqm"])
+                <= float(row["final_success_iqm_ci_high"]))
 
 
 def test_report_pngs_are_written(smoke: dict[str, Any]) -> None:
