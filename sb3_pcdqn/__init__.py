@@ -1,6 +1,18 @@
-"""sb3-pcdqn: Pheromone Collaborative DQN for multiagent minefield navigation, as a Stable-Baselines3 plugin."""
+"""sb3-pcdqn: Pheromone Collaborative DQN for multiagent minefield navigation, as a Stable-Baselines3 plugin.
+
+The public names, all importable from here:
+
+- the learner: :class:`PCDQN` (dueling + double + prioritized DQN), its :class:`DuelingDQNPolicy` and
+  :class:`PrioritizedReplayBuffer`, and the :class:`DivergenceError` a diverging run stops with;
+- the environment: :func:`make_minefield_vec_env` / :class:`MinefieldVecEnv` (every agent of every
+  world a VecEnv slot, one shared policy), :class:`MinefieldParallelEnv` and the PettingZoo-style
+  module :mod:`minefield_v0` (``env()``, ``parallel_env()``), :class:`MinefieldConfig` (every knob),
+  :class:`PheromoneField` and :func:`gaussian_d` (the medium, eq. 6-10);
+- evaluation counted in trials: :func:`run_trials` and :func:`outcome_rates`.
+"""
 
 from sb3_pcdqn.dqn import PCDQN, DuelingDQNPolicy, PrioritizedReplayBuffer
+from sb3_pcdqn.dqn.trials import DivergenceError
 from sb3_pcdqn.envs import (
     MinefieldConfig,
     MinefieldParallelEnv,
@@ -9,18 +21,22 @@ from sb3_pcdqn.envs import (
     gaussian_d,
     make_minefield_vec_env,
 )
+from sb3_pcdqn.evaluation import outcome_rates, run_trials
 
 __version__ = "0.1.0"
 
 __all__ = [
     "PCDQN",
+    "DivergenceError",
     "DuelingDQNPolicy",
-    "PrioritizedReplayBuffer",
     "MinefieldConfig",
     "MinefieldParallelEnv",
     "MinefieldVecEnv",
     "PheromoneField",
+    "PrioritizedReplayBuffer",
     "__version__",
     "gaussian_d",
     "make_minefield_vec_env",
+    "outcome_rates",
+    "run_trials",
 ]

@@ -34,7 +34,7 @@ import pytest
 import yaml
 from cli_helpers import CLI
 
-SMOKE_YAML = Path(__file__).resolve().parents[1] / "grids" / "smoke.yaml"
+SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 SLOW_WRITES = Path(__file__).resolve().parent / "slow_writes.py"
 SMOKE_RUNS = {f"{v}__seed={s}" for v in ("pcdqn", "d3qn_per") for s in (0, 1)}
 RUN_FILES = {"config.yaml", "trials.csv", "model.zip", "run.json", "DONE"}

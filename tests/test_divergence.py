@@ -13,7 +13,7 @@ from sb3_pcdqn import PCDQN
 from sb3_pcdqn.dqn.trials import DivergenceError, DivergenceGuard, TrialDQN, TrialQRDQN
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 
-SMOKE_YAML = Path(__file__).resolve().parents[1] / "grids" / "smoke.yaml"
+SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 
 
 def test_train_with_an_absurd_learning_rate_names_the_run_and_the_step(tmp_path: Path) -> None:

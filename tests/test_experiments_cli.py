@@ -26,7 +26,7 @@ import pytest
 import yaml
 from cli_helpers import CLI, run_cases
 
-SMOKE_YAML = Path(__file__).resolve().parents[1] / "grids" / "smoke.yaml"
+SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 
 TRIALS_HEADER = "trial,world,steps,arrived,hit_mine,collision,timeout,team_return"
 RUN_FILES = {"config.yaml", "trials.csv", "model.zip", "run.json", "DONE"}

@@ -55,7 +55,7 @@ from sb3_pcdqn.experiments.config import (
 from sb3_pcdqn.experiments.tune import ALIASES, TUNE_KEYS, load_tune
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKE: dict[str, Any] = yaml.safe_load((ROOT / "grids" / "smoke.yaml").read_text())
+SMOKE: dict[str, Any] = yaml.safe_load((ROOT / "sb3_pcdqn" / "grids" / "smoke.yaml").read_text())
 TUNE: dict[str, Any] = {  # a tiny tune file (the shape of tests/test_tune.py's)
     "name": "fuzztune",
     "env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
@@ -528,7 +528,7 @@ def test_vec_env_arguments_are_accepted_or_refused_naming_them(n_worlds: Any, se
 
 
 # ---------------------------------------------------------------------------- regressions (defects the fuzz found)
-SMOKE_TEXT = (ROOT / "grids" / "smoke.yaml").read_text()
+SMOKE_TEXT = (ROOT / "sb3_pcdqn" / "grids" / "smoke.yaml").read_text()
 # id: (the file's text, strings its one-line error must hold)
 REGRESSIONS: dict[str, tuple[str, list[str]]] = {
     # an int beyond every float in a float field was an OverflowError
@@ -560,6 +560,7 @@ REGRESSIONS: dict[str, tuple[str, list[str]]] = {
     "huge_size": (SMOKE_TEXT.replace("size: 8", "size: 100000"), ["env.size", "[2, 256]"]),
     "huge_sense_range": (SMOKE_TEXT.replace("size: 8", "size: 8, sense_range: 100000"), ["env.sense_range", "256"]),
     "huge_team": (SMOKE_TEXT.replace("n_agents: 2", "n_agents: 2000"), ["env.n_agents", "[1, 1024]"]),
+    "huge_max_steps": (SMOKE_TEXT.replace("max_steps: 20", "max_steps: 1000000000"), ["env.max_steps", "[1, 10000]"]),
     "huge_n_worlds": (SMOKE_TEXT.replace("n_worlds: 2", "n_worlds: 1000000000"), ["train.n_worlds", "at most"]),
     "huge_buffer": (SMOKE_TEXT.replace("buffer_size: 5000", "buffer_size: 10000000000"),
                     ["algo.buffer_size", "1..100000000"]),

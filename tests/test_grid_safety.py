@@ -9,7 +9,7 @@ from typing import Any
 import yaml
 from cli_helpers import CLI
 
-SMOKE_YAML = Path(__file__).resolve().parents[1] / "grids" / "smoke.yaml"
+SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 
 
 def _grid(path: Path, **changes: Any) -> Path:

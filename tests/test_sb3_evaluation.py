@@ -14,10 +14,10 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecMonitor
 
 from sb3_pcdqn import PCDQN, MinefieldVecEnv, make_minefield_vec_env
-from sb3_pcdqn.envs.core import OUTCOMES
-from sb3_pcdqn.evaluation import run_trials
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
 from sb3_pcdqn.dqn.trials import TrialDQN, TrialQRDQN
+from sb3_pcdqn.envs.core import OUTCOMES
+from sb3_pcdqn.evaluation import run_trials
 
 TASK: dict[str, Any] = {"size": 8, "n_agents": 3, "n_mines": 4, "max_steps": 12}
 N_WORLDS = 2

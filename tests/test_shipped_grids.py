@@ -1,4 +1,4 @@
-"""The grid and tune files shipped in grids/ are valid and expand to the documented runs."""
+"""The grid and tune files shipped in sb3_pcdqn/grids/ are valid and expand to the documented runs."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from sb3_pcdqn.experiments.config import load_grid
 from sb3_pcdqn.experiments.tune import load_tune
 
-GRIDS = Path(__file__).resolve().parents[1] / "grids"
+GRIDS = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids"
 
 
 @pytest.mark.parametrize(("name", "n_runs"), [("smoke", 4), ("paper", 80), ("tan2008", 6), ("scale", 54),

@@ -12,6 +12,7 @@ Each test gets a fresh database ``tune_<uuid hex>``, dropped afterwards.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import io
 import math
 import os
@@ -314,6 +315,8 @@ def test_sqlite_tune_end_to_end_outputs_feed_train_and_include(tmp_path: Path) -
     assert proc.returncode == 0, proc.stderr
     assert (out / "study.db").is_file()
     assert f"optuna-dashboard sqlite:///{(out / 'study.db').resolve()}" in proc.stdout
+    if importlib.util.find_spec("optuna_dashboard") is None:  # the hint says how to install it
+        assert 'pip install "sb3-pcdqn[dashboard]"' in proc.stdout
 
     header, rows = _read_trials(out / "trials.csv")
     assert header[:2] == ["number", "state"] and header[-2:] == ["value", "duration_s"], header
@@ -324,6 +327,18 @@ def test_sqlite_tune_end_to_end_outputs_feed_train_and_include(tmp_path: Path) -
         assert 0.0 <= float(row["value"]) <= 1.0 and float(row["duration_s"]) > 0, row
         for knob, (low, high) in DEFAULT_KNOBS.items():
             assert low <= float(row[f"params_env.{knob}"]) <= high, (knob, row)
+
+    # one progress line per finished trial: number, state, value, the best so far, the COMPLETE count
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("tune tiny: trial ")]
+    assert len(lines) == 3, proc.stderr
+    best_so_far = -1.0
+    for k, (line, row) in enumerate(zip(lines, sorted(complete, key=lambda r: int(r["number"])))):
+        value = float(row["value"])
+        best_so_far = max(best_so_far, value)
+        assert line.startswith(f"tune tiny: trial {row['number']} COMPLETE, value {value:.4f}; "
+                               f"best {best_so_far:.4f} (trial "), line
+        assert line.endswith(f"; {k + 1}/3 complete"), line
+    assert "\r" not in proc.stderr
 
     best = yaml.safe_load((out / "best.yaml").read_text())
     assert set(best) == {"env"} and set(best["env"]) == set(DEFAULT_KNOBS), best
@@ -498,7 +513,7 @@ def test_a_study_whose_trials_all_diverge_stops_with_one_line(tmp_path: Path, jo
 def test_sampler_seed_is_the_files_for_the_first_worker_of_a_new_study_only() -> None:
     from sb3_pcdqn.experiments.tune import load_tune, sampler_seed
 
-    tune = load_tune(Path(__file__).resolve().parents[1] / "grids" / "tune.yaml")
+    tune = load_tune(Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "tune.yaml")
     assert sampler_seed(tune, 0, 0) == tune.seed
     others = {sampler_seed(tune, index, existing) for index, existing in ((1, 0), (2, 0), (0, 5), (1, 5))}
     assert tune.seed not in others and len(others) == 4

@@ -4,7 +4,7 @@ The paper counts *trials* (world-episodes), not timesteps. :class:`TrialBudgetMi
 ``infos[i]["trial"]`` records a :class:`~sb3_pcdqn.envs.vec_env.MinefieldVecEnv` emits (one per
 finished trial), stops ``learn`` once the budget is reached, and runs the progress-driven schedules
 (exploration, learning rate, PER's beta) on the share of trials done, so that they behave as with a
-timestep budget. The progress bar then counts trials.
+timestep budget. The progress display (:class:`LearnProgress`) then counts trials.
 
 Mixed into :class:`~sb3_pcdqn.dqn.pcdqn.PCDQN` and into the external baselines :class:`TrialDQN`
 (SB3's ``DQN``) and :class:`TrialQRDQN` (sb3-contrib's ``QRDQN``). The baselines also get
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import sys
 import warnings
+from collections import deque
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -115,8 +116,9 @@ class TrialBudgetMixin:
     ) -> SelfTrialBudget:
         """Train until ``total_timesteps`` transitions or ``total_trials`` trials, whichever comes first.
 
-        :param total_trials: stop after this many finished trials (world-episodes); the progress bar
-            then counts trials.
+        :param progress_bar: show :class:`LearnProgress` (trials, or timesteps without a trial budget, and
+            the running success rate): a bar on a terminal, plain lines elsewhere.
+        :param total_trials: stop after this many finished trials (world-episodes).
         """
         if total_timesteps is None and total_trials is None:
             raise ValueError("learn needs total_timesteps or total_trials")
@@ -130,9 +132,8 @@ class TrialBudgetMixin:
         callbacks: list[BaseCallback] = [DivergenceGuard()] if self.guard_divergence else []
         if self._total_trials is not None:
             callbacks.append(_StopAfterTrials())
-            if progress_bar:
-                callbacks.append(_TrialProgressBar())
-                progress_bar = False
+        if progress_bar:  # one display for both budgets (SB3's own bar counts timesteps only)
+            callbacks.append(LearnProgress())
         if callbacks:
             given = [callback] if isinstance(callback, BaseCallback) else list(callback or [])  # type: ignore[arg-type]
             callback = CallbackList([*callbacks, *given])
@@ -142,7 +143,7 @@ class TrialBudgetMixin:
             log_interval=log_interval,
             tb_log_name=tb_log_name or type(self).__name__,
             reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
+            progress_bar=False,
         )
 
 
@@ -200,26 +201,50 @@ class _StopAfterTrials(BaseCallback):
         return model.trials_done < model._total_trials
 
 
-class _TrialProgressBar(BaseCallback):
-    """A tqdm bar over trials (SB3's own bar counts timesteps)."""
+class LearnProgress(BaseCallback):
+    """Progress of ``learn``: trials under a trial budget, else timesteps, with the running success rate.
+
+    The success rate is the share of agents that arrived over the last :attr:`WINDOW` finished trials.
+    Shown by :class:`~sb3_pcdqn.progress.Progress`: a bar on a terminal, plain lines elsewhere.
+    ``learn(progress_bar=True)`` adds one (SB3's own bar, which needs ``rich``, is never used).
+
+    :param desc: the start of each line (default: the learner's class name).
+    """
+
+    WINDOW = 100
+
+    def __init__(self, desc: str | None = None) -> None:
+        super().__init__()
+        self.desc = desc
+        self._recent: deque[tuple[int, int]] = deque(maxlen=self.WINDOW)
 
     def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
+        from sb3_pcdqn.progress import Progress
 
         model = self.model
-        assert isinstance(model, TrialBudgetMixin) and model._total_trials is not None
-        self._shown = model.trials_done
-        self.pbar = tqdm(total=model._total_trials, initial=model.trials_done, unit="trial")
+        total_trials: int | None = getattr(model, "_total_trials", None)
+        self._by_trials = total_trials is not None
+        if total_trials is not None:
+            total, initial, unit = total_trials, getattr(model, "trials_done", 0), "trial"
+        else:
+            total, initial, unit = self.locals["total_timesteps"], model.num_timesteps, "step"
+        self._trials = getattr(model, "trials_done", 0)  # counted here: the model counts a step's trials after it
+        self.progress = Progress(total, unit, desc=self.desc or type(model).__name__, initial=initial)
 
     def _on_step(self) -> bool:
-        model = self.model
-        assert isinstance(model, TrialBudgetMixin)
-        done = min(model.trials_done, model._total_trials or model.trials_done)
-        if done > self._shown:
-            self.pbar.update(done - self._shown)
-            self._shown = done
+        finished = 0
+        for info in self.locals["infos"]:
+            record = info.get("trial") if info else None
+            if record is not None:
+                self._recent.append((record["arrived"], len(record["outcomes"])))
+                finished += 1
+        status = None
+        if finished:
+            self._trials += finished
+            arrived, agents = (sum(column) for column in zip(*self._recent))
+            status = f"success {arrived / agents:.1%} (last {len(self._recent)} trials)"
+        self.progress.update(self._trials if self._by_trials else self.model.num_timesteps, status)
         return True
 
     def _on_training_end(self) -> None:
-        self.pbar.refresh()
-        self.pbar.close()
+        self.progress.close()

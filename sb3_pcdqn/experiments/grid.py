@@ -37,6 +37,7 @@ import yaml
 
 from sb3_pcdqn.experiments.config import ConfigError, GridConfig, RunConfig
 from sb3_pcdqn.experiments.runner import is_finished, remove_temporaries, run_one, write_atomic
+from sb3_pcdqn.progress import Progress
 
 #: errors of a run that every other run would hit too (the output folder cannot take files): the grid
 #: stops at the first of them instead of failing run after run.
@@ -86,24 +87,38 @@ def die_with_parent() -> None:
             pass
 
 
-def _run_in_worker(run_dict: dict[str, Any], run_dir: str) -> str:
-    run = RunConfig.from_dict(run_dict)
-    run_one(run, Path(run_dir))
-    return run.run_id
+@dataclass(frozen=True)
+class _Training:
+    """How every run of a grid trains: the torch device and a tensorboard folder (see :func:`.runner.run_one`)."""
+
+    device: str = "auto"
+    tensorboard_log: str | None = None
+
+    def run(self, run: RunConfig, run_dir: Path) -> dict[str, Any]:
+        return run_one(run, run_dir, device=self.device, tensorboard_log=self.tensorboard_log)
+
+
+def _run_in_worker(run_dict: dict[str, Any], run_dir: str, training: _Training) -> dict[str, Any]:
+    return training.run(RunConfig.from_dict(run_dict), Path(run_dir))
 
 
 def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: bool = True,
              command: list[str] | None = None, report: bool = True, storage: str | None = None,
-             study_name: str | None = None) -> GridResult:
+             study_name: str | None = None, device: str = "auto",
+             tensorboard_log: str | None = None) -> GridResult:
     """Run every unfinished run of ``grid`` into ``out_dir`` with ``jobs`` processes, then report.
 
     With ``storage`` (an SQLAlchemy URL) this process is one worker of a grid shared through it.
+    ``progress`` shows the runs done (:class:`~sb3_pcdqn.progress.Progress`) with the last finished
+    run's final success; ``device`` and ``tensorboard_log`` go to every run (:func:`.runner.run_one`).
     """
     if jobs < 1:
         raise ConfigError(f"must be a positive integer, got {jobs}", key="--jobs")
     out = Path(out_dir)
+    training = _Training(device, tensorboard_log)
     if storage:
-        return _run_shared(grid, out, storage, study_name or f"grid-{grid.name}", progress, command, report)
+        return _run_shared(grid, out, storage, study_name or f"grid-{grid.name}", progress, command, report,
+                           training)
     runs = grid.runs()
     result = GridResult()
     with folder_lock(out):
@@ -118,7 +133,7 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
         _write_grid_files(grid, out, command)
         _warn_of_other_runs(out, {run.run_id for run in runs})
         t0 = time.perf_counter()
-        _execute(todo, out, jobs, progress, result, total=len(runs))
+        _execute(todo, out, jobs, progress, result, len(runs), training)
         _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
         if report:
             from sb3_pcdqn.experiments.report import write_report
@@ -140,7 +155,7 @@ def brief_lock(out_dir: Path) -> Iterator[None]:
 
 
 def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: bool,
-                command: list[str] | None, report: bool) -> GridResult:
+                command: list[str] | None, report: bool, training: _Training) -> GridResult:
     import optuna
 
     from sb3_pcdqn.experiments.tune import SurplusTrial, storage_for
@@ -178,23 +193,24 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
             result.skipped.append(run.run_id)
         else:
             try:
-                run_one(run, out / "runs" / run.run_id)
+                info = training.run(run, out / "runs" / run.run_id)
             except Exception as err:
                 result.failed[run.run_id] = f"{type(err).__name__}: {err}"
                 raise
             result.done.append(run.run_id)
+            bar.update(bar.done, _run_status(info))
         return 0.0
 
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=len(runs), unit="run", disable=not progress, file=sys.stderr)
+    bar = Progress(len(runs), "run", desc=f"grid {grid.name} (this worker)", enabled=progress)
     t0 = time.perf_counter()
+    taken = 0
     while True:
         before = len(result.done) + len(result.skipped) + len(result.failed)
         study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False)
         if len(result.done) + len(result.skipped) + len(result.failed) == before:
             break  # the queue is empty (or the objective failed before taking a run)
-        bar.update(1)
+        taken += 1
+        bar.update(taken)
     bar.close()
     with brief_lock(out):
         _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
@@ -268,40 +284,52 @@ def _write_grid_log(out: Path, command: list[str] | None, n_runs: int, result: G
     write_atomic(path, json.dumps(log, indent=2) + "\n")
 
 
-def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result: GridResult, total: int) -> None:
-    from tqdm.auto import tqdm
+def _run_status(info: dict[str, Any]) -> str:
+    """``last: RUN success S%`` for the progress line, from a finished run's ``run.json`` record."""
+    return f"last: {info['run_id']} success {info['last_interval']['rates']['arrived']:.1%}"
 
-    bar = tqdm(total=total, initial=total - len(todo), unit="run", disable=not progress, file=sys.stderr)
+
+def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result: GridResult, total: int,
+             training: _Training) -> None:
+    bar = Progress(total, "run", desc=f"grid {out}", initial=total - len(todo), enabled=progress)
+    finished = total - len(todo)
+
+    def done(run_id: str, info: dict[str, Any] | None) -> None:
+        nonlocal finished
+        finished += 1
+        if info is not None:
+            result.done.append(run_id)
+        bar.update(finished, _run_status(info) if info is not None else None)
+
     try:
         if jobs == 1:
             for run in todo:
                 try:
-                    run_one(run, out / "runs" / run.run_id)
-                    result.done.append(run.run_id)
+                    info = training.run(run, out / "runs" / run.run_id)
                 except Exception as err:  # a failed run is reported; the grid goes on
                     if _is_output_error(err):
                         raise
                     result.failed[run.run_id] = f"{type(err).__name__}: {err}"
-                bar.update(1)
+                    info = None
+                done(run.run_id, info)
             return
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=die_with_parent) as pool:
-            futures = {pool.submit(_run_in_worker, run.to_dict(), str(out / "runs" / run.run_id)): run.run_id
-                       for run in todo}
+            futures = {pool.submit(_run_in_worker, run.to_dict(), str(out / "runs" / run.run_id), training):
+                       run.run_id for run in todo}
             for future in as_completed(futures):
                 run_id = futures[future]
                 try:
-                    future.result()
-                    result.done.append(run_id)
+                    info = future.result()
                 except Exception as err:
                     if _is_output_error(err):
                         pool.shutdown(wait=True, cancel_futures=True)  # runs in flight end (or fail) first
                         raise
                     result.failed[run_id] = f"{type(err).__name__}: {err}"
-                bar.update(1)
+                    info = None
+                done(run_id, info)
     finally:
         bar.close()
-
 
 
 def _is_output_error(err: Exception) -> bool:

@@ -6,7 +6,7 @@ A run folder holds, in the order they are written:
 ``trials.csv``   one row per trial: trial, world, steps, arrived, hit_mine, collision, timeout,
                  team_return (nothing that varies between identical runs: same seed, same bytes)
 ``model.zip``    the SB3 zip, with the run config appended as its member ``sb3_pcdqn.yaml``
-``run.json``     wall time, timesteps, versions, host
+``run.json``     wall time, timesteps, the last interval's outcome rates, device, versions, host
 ``DONE``         the completion marker, written last
 
 Every file is written to a temporary name and renamed into place, so a killed run leaves no
@@ -39,8 +39,9 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_pcdqn.dqn.pcdqn import PCDQN
-from sb3_pcdqn.dqn.trials import DivergenceError, TrialDQN, TrialQRDQN
+from sb3_pcdqn.dqn.trials import DivergenceError, LearnProgress, TrialDQN, TrialQRDQN
 from sb3_pcdqn.envs.vec_env import MinefieldVecEnv, make_minefield_vec_env
+from sb3_pcdqn.evaluation import outcome_rates
 from sb3_pcdqn.experiments.config import RunConfig
 
 DONE = "DONE"
@@ -112,9 +113,11 @@ def _pcdqn_defaults() -> dict[str, Any]:
     return {k: p.default for k, p in params.items() if p.default is not inspect.Parameter.empty}
 
 
-def build_model(run: RunConfig, env: MinefieldVecEnv) -> BaseAlgorithm:
-    """The run's learner on ``env``, seeded with the run's seed."""
+def build_model(run: RunConfig, env: MinefieldVecEnv, device: str = "auto",
+                tensorboard_log: str | None = None) -> BaseAlgorithm:
+    """The run's learner on ``env``, seeded with the run's seed, on ``device``, logging to ``tensorboard_log``."""
     algo = dict(run.algo)
+    algo.update(device=device, tensorboard_log=tensorboard_log)
     policy_kwargs: dict[str, Any] = {"net_arch": list(algo.pop("net_arch", [256]))}
     if run.learner == "pcdqn":
         if "dueling_net_arch" in algo:
@@ -148,8 +151,21 @@ def save_model(model: BaseAlgorithm, run: RunConfig, path: Path) -> None:
     write_atomic(path, buffer.getvalue())
 
 
-def run_one(run: RunConfig, run_dir: Path, progress: bool = False) -> dict[str, Any]:
-    """Train one run into ``run_dir`` (recreated) and return its ``run.json`` record."""
+def last_interval(records: list[dict[str, Any]], interval: int) -> dict[str, Any]:
+    """The outcome rates of the last ``interval`` trials of ``records`` (all of them if fewer), with their
+    first and last trial numbers: ``{"first": i, "last": j, "rates": {outcome: share of agents}}``."""
+    tail = records[-interval:]
+    return {"first": tail[0]["index"], "last": tail[-1]["index"], "rates": outcome_rates(tail)}
+
+
+def run_one(run: RunConfig, run_dir: Path, progress: bool = False, device: str = "auto",
+            tensorboard_log: str | None = None) -> dict[str, Any]:
+    """Train one run into ``run_dir`` (recreated) and return its ``run.json`` record.
+
+    :param progress: show the training progress (:class:`~sb3_pcdqn.dqn.trials.LearnProgress`) on stderr.
+    :param device: the torch device of the learner (``"auto"``: CUDA if there is one).
+    :param tensorboard_log: a folder for SB3's tensorboard logs (the run logs to ``<folder>/<run id>_1``).
+    """
     import shutil
 
     import torch
@@ -161,7 +177,7 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False) -> dict[str, 
     run_dir.mkdir(parents=True)
     torch.set_num_threads(1)
     try:
-        return _train_into(run, run_dir, progress)
+        return _train_into(run, run_dir, progress, device, tensorboard_log)
     except Exception:  # a failed run leaves no folder behind (a killed one leaves it without DONE)
         shutil.rmtree(run_dir, ignore_errors=True)
         raise
@@ -182,15 +198,17 @@ def _check_run_folder(run_dir: Path) -> None:
                              "new or empty run folder")
 
 
-def _train_into(run: RunConfig, run_dir: Path, progress: bool) -> dict[str, Any]:
+def _train_into(run: RunConfig, run_dir: Path, progress: bool, device: str,
+                tensorboard_log: str | None) -> dict[str, Any]:
     write_atomic(run_dir / "config.yaml", yaml.safe_dump(run.to_dict(), sort_keys=False))
     started = datetime.now(timezone.utc)
     t0 = time.perf_counter()
     env = make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env)
-    model = build_model(run, env)
+    model = build_model(run, env, device=device, tensorboard_log=tensorboard_log)
     recorder = TrialRecorder()
+    callbacks: list[BaseCallback] = [recorder, LearnProgress(f"train {run.run_id}")] if progress else [recorder]
     try:
-        model.learn(total_trials=run.train.trials, callback=recorder, progress_bar=progress)  # type: ignore[call-arg]
+        model.learn(total_trials=run.train.trials, callback=callbacks, tb_log_name=run.run_id)  # type: ignore[call-arg]
     except DivergenceError as err:
         raise DivergenceError(f"run {run.run_id}: {err}") from None
     records = recorder.records[: run.train.trials]
@@ -201,6 +219,8 @@ def _train_into(run: RunConfig, run_dir: Path, progress: bool) -> dict[str, Any]
         "trials": len(records),
         "timesteps": int(model.num_timesteps),
         "wall_time_s": round(time.perf_counter() - t0, 3),
+        "last_interval": last_interval(records, run.train.interval),
+        "device": str(model.device),
         "started": started.isoformat(timespec="seconds"),
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "host": socket.gethostname(),

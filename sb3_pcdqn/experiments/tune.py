@@ -37,6 +37,9 @@ training diverges (non-finite loss or network, :class:`~sb3_pcdqn.dqn.trials.Div
 FAIL with user attribute ``diverged`` (never a best value); once the study holds ``max(10, 2 x
 budget)`` such trials the worker stops with an error asking for a narrower search.
 
+Progress: every trial a worker finishes is one line on stderr, with its number, state and value, the
+best value so far and the COMPLETE count (:func:`trial_line`); surplus trials say nothing.
+
 Outputs in OUT: ``trials.csv`` (number, state, params, value, duration), ``best.yaml`` (the best
 trial's values as a fragment that ``grid`` and ``train`` take with ``--override`` or ``include:``),
 ``optimization_history.png`` and ``param_importances.png``.
@@ -452,10 +455,11 @@ def sampler_seed(tune: TuneConfig, index: int, existing: int) -> int:
     return int(np.random.SeedSequence(entropy).generate_state(1)[0])
 
 
-def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0) -> int:
+def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0, progress: bool = False) -> int:
     """Run trials of the study until it holds ``budget`` COMPLETE trials; returns how many this ran.
 
-    ``index`` numbers the worker processes of one ``tune`` call (see :func:`sampler_seed`).
+    ``index`` numbers the worker processes of one ``tune`` call (see :func:`sampler_seed`); with
+    ``progress`` each trial this worker finishes is one line on stderr (:func:`trial_line`).
     """
     import torch
 
@@ -467,13 +471,13 @@ def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0)
     try:
         study = _study(tune, storage, name)
         study.sampler = _sampler(tune, sampler_seed(tune, index, len(study.get_trials(deepcopy=False))))
-        return _work(study, _objective(tune, budget), budget)
+        return _work(study, _objective(tune, budget), budget, progress)
     except sqlalchemy.exc.SQLAlchemyError as err:  # e.g. the disk under an embedded study.db is full
         reason = str(getattr(err, "orig", None) or err).splitlines()[0]
         raise TuneError(f"storage {_hide_password(storage)}: {type(err).__name__}: {reason}") from None
 
 
-def _work(study: optuna.Study, objective: Any, budget: int) -> int:
+def _work(study: optuna.Study, objective: Any, budget: int, progress: bool = False) -> int:
     ran = 0
     mine: list[optuna.trial.FrozenTrial] = []  # this worker's trials (the study's last may be another's)
     while _count(study, optuna.trial.TrialState.COMPLETE) < budget:
@@ -483,11 +487,35 @@ def _work(study: optuna.Study, objective: Any, budget: int) -> int:
         if last.user_attrs.get("surplus"):
             break
         ran += 1
+        if progress:
+            print(trial_line(study, last, budget), file=sys.stderr, flush=True)
         diverged = sum(1 for t in study.get_trials(deepcopy=False) if t.user_attrs.get("diverged"))
         if diverged >= max(MAX_DIVERGED, 2 * budget):
             raise ConfigError(f"{diverged} trials of the study diverged (the last: {last.user_attrs.get('diverged')}); "
                               "narrow the search (e.g. algo.learning_rate)", key="search")
     return ran
+
+
+def trial_line(study: optuna.Study, trial: optuna.trial.FrozenTrial, budget: int) -> str:
+    """One line on a finished trial: its number, state and value, the best so far, the COMPLETE count::
+
+        tune paper: trial 7 COMPLETE, value 0.5120; best 0.5300 (trial 3); 5/60 complete
+    """
+    state = trial.state.name
+    if trial.state == optuna.trial.TrialState.COMPLETE and trial.value is not None:
+        what = f"{state}, value {trial.value:.4f}"
+    elif trial.user_attrs.get("diverged"):
+        what = f"{state} (diverged)"
+    elif trial.state == optuna.trial.TrialState.PRUNED:
+        steps = trial.intermediate_values
+        what = f"{state} after {len(steps)} intervals" if steps else state
+    else:
+        what = state
+    complete = [t for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+                if t.value is not None]
+    best = max(complete, key=lambda t: t.value, default=None)  # type: ignore[arg-type, return-value]
+    shown = f"best {best.value:.4f} (trial {best.number})" if best is not None else "no COMPLETE trial yet"
+    return f"tune {study.study_name}: trial {trial.number} {what}; {shown}; {len(complete)}/{budget} complete"
 
 
 def _count(study: optuna.Study, state: optuna.trial.TrialState) -> int:
@@ -516,9 +544,9 @@ def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, job
             remove_temporaries(out)
             retry_orphans(study)
         if jobs == 1:
-            worker(str(tune_path), url, name, n_trials)
+            worker(str(tune_path), url, name, n_trials, progress=progress)
         else:
-            _run_workers(jobs, str(tune_path), url, name, n_trials)
+            _run_workers(jobs, str(tune_path), url, name, n_trials, progress)
         study = optuna.load_study(study_name=name, storage=storage_for(url))
         with contextlib.nullcontext() if storage is None else brief_lock(out):
             return write_outputs(study, tune, out, url)
@@ -546,11 +574,11 @@ def retry_orphans(study: optuna.Study) -> list[int]:
     return failed
 
 
-def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int) -> None:
+def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, progress: bool = False) -> None:
     """``jobs`` worker processes (they die with this one); raise the first one's error, if any."""
     context = multiprocessing.get_context("spawn")
     errors = context.SimpleQueue()
-    procs = [context.Process(target=_worker_process, args=(tune_path, url, name, budget, errors, i))
+    procs = [context.Process(target=_worker_process, args=(tune_path, url, name, budget, errors, i, progress))
              for i in range(jobs)]
     for proc in procs:
         proc.start()
@@ -563,12 +591,13 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int) ->
         raise TuneError(f"a tune worker process ended abnormally (exit codes {codes})")
 
 
-def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any, index: int) -> None:
+def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any, index: int,
+                    progress: bool) -> None:
     from sb3_pcdqn.experiments.grid import die_with_parent
 
     die_with_parent()
     try:
-        worker(tune_path, url, name, budget, index)
+        worker(tune_path, url, name, budget, index, progress)
     except Exception as err:  # one line for the parent to raise; no traceback on the worker's stderr
         errors.put(str(err).splitlines()[0] if str(err) else type(err).__name__)
         sys.exit(1)
@@ -593,7 +622,7 @@ def write_outputs(study: optuna.Study, tune: TuneConfig, out: Path, url: str) ->
     paths: dict[str, Any] = {"trials": out / "trials.csv"}
     write_atomic(paths["trials"], frame.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
     complete = [t for t in study.get_trials(deepcopy=False) if t.state == optuna.trial.TrialState.COMPLETE]
-    result: dict[str, Any] = {"paths": paths, "complete": len(complete), "dashboard": f"optuna-dashboard {url}"}
+    result: dict[str, Any] = {"paths": paths, "complete": len(complete), "dashboard": dashboard_hint(url)}
     if complete:
         best = study.best_trial
         fragment: dict[str, dict[str, Any]] = {"env": {}, "algo": {}}
@@ -607,6 +636,16 @@ def write_outputs(study: optuna.Study, tune: TuneConfig, out: Path, url: str) ->
         result["best_value"], result["best_params"] = best.value, dict(best.params)
         paths.update(_plots(study, out))
     return result
+
+
+def dashboard_hint(url: str) -> str:
+    """How to browse the study in ``optuna-dashboard`` (and how to install it, where it is not installed)."""
+    import importlib.util
+
+    command = f"optuna-dashboard {_hide_password(url)}"
+    if importlib.util.find_spec("optuna_dashboard") is None:
+        command += ' (install it with: pip install "sb3-pcdqn[dashboard]")'
+    return command
 
 
 def _plots(study: optuna.Study, out: Path) -> dict[str, Path]:
