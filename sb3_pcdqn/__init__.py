@@ -20,6 +20,7 @@ from sb3_pcdqn.envs import (
     PheromoneField,
     gaussian_d,
     make_minefield_vec_env,
+    minefield_v0,
 )
 from sb3_pcdqn.evaluation import outcome_rates, run_trials
 
@@ -37,6 +38,7 @@ __all__ = [
     "__version__",
     "gaussian_d",
     "make_minefield_vec_env",
+    "minefield_v0",
     "outcome_rates",
     "run_trials",
 ]

@@ -1,5 +1,6 @@
 """The Minefield Navigation Environment: batched core, pheromone medium, VecEnv and PettingZoo views."""
 
+from sb3_pcdqn.envs import minefield_v0
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.envs.core import OUTCOMES, MinefieldCore
 from sb3_pcdqn.envs.parallel_env import MinefieldParallelEnv
@@ -17,4 +18,5 @@ __all__ = [
     "PheromoneField",
     "gaussian_d",
     "make_minefield_vec_env",
+    "minefield_v0",
 ]
