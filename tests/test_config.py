@@ -85,6 +85,10 @@ BAD_KNOBS: list[tuple[str, dict[str, Any], str, str]] = [
     ("size-huge", dict(size=100_000), r"\bsize\b", r"\[2, 256\]"),
     ("sense_range-huge", dict(sense_range=100_000), r"\bsense_range\b", r"\[1, 256\]"),
     ("n_agents-huge", dict(size=64, n_agents=2000, n_targets=2000, n_mines=0), r"\bn_agents\b", r"\[1, 1024\]"),
+    # ... and a trial length no run needs, which made an evaluation of a saved config run for ever
+    ("max_steps-huge", dict(max_steps=1_000_000_000), r"^max_steps\b", r"\[1, 10000\]"),
+    ("max_steps-just-beyond", dict(max_steps=10_001), r"^max_steps\b", r"\[1, 10000\]"),
+    ("max_steps-0", dict(max_steps=0), r"^max_steps\b", r"\[1, 10000\]"),
     # ... and a choice knob given an array (it compared equal element-wise, and was taken)
     ("actions-array", dict(actions=np.array(["compass8"])), r"\bactions\b", r"compass8.*turn5"),
 ]
@@ -209,6 +213,7 @@ VALID_EDGES: list[tuple[str, dict[str, Any]]] = [
     ("mines-fill-the-field", dict(size=4, n_agents=4, n_targets=1, n_mines=11, min_start_distance=0)),
     ("min_start_distance-size-1", dict(size=4, n_agents=1, n_mines=0, min_start_distance=3)),
     ("one-target-each", dict(n_agents=4, n_targets=4)),
+    ("max_steps-at-the-bound", dict(max_steps=10_000)),
 ]
 
 

@@ -12,6 +12,7 @@ import pickle
 import re
 import shutil
 import struct
+import subprocess
 import zipfile
 from collections.abc import Callable
 from typing import Any
@@ -25,6 +26,7 @@ from sb3_contrib import QRDQN
 from stable_baselines3 import DQN
 
 from sb3_pcdqn import PCDQN, make_minefield_vec_env
+from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.experiments.evaluate import (
     evaluate,
     load_policy,
@@ -475,12 +477,12 @@ def views_of_one_number(trained: dict) -> dict:
 # case: (how the file is made, a regex its one-line error matches)
 HOSTILE: dict[str, tuple[Build, str]] = {
     # other packages, and models saved without their run config
-    "sb3_ppo": (other_package("PPO"), r"no run config found: .*plain model\.save\(\).*save_model$"),
+    "sb3_ppo": (other_package("PPO"), r"no run config found: .*plain model\.save\(\).*--config FILE.*save_model$"),
     "sb3_dqn": (other_package("DQN"), r"no run config found"),
     "sb3_contrib_qrdqn": (other_package("QRDQN"), r"no run config found"),
     "pcdqn_plain_save": (other_package("PCDQN"), r"no run config found"),
     "config_beside_too_large": (other_package("PCDQN", {"name": "x" * (300 << 10)}),
-                                r"config\.yaml: more than the 256 KiB a run config may take"),
+                                r"config\.yaml: more than the 256 KiB a config file may take"),
     "ppo_with_a_pcdqn_config_beside": (other_package("PPO", run_config("pcdqn", {})),
                                        r"do not fit the pcdqn network.*actor-critic policy \(PPO, A2C\)"),
     "qrdqn_weights_pcdqn_config": (other_weights("qrdqn", "pcdqn"),
@@ -622,3 +624,301 @@ def test_a_plain_save_evaluates_with_the_run_config_beside_it(trained, tmp_path)
         evaluate(path, trials=1, seed=0)
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(run_config("pcdqn", {})))
     assert sum(evaluate(path, trials=2, seed=0)["rates"].values()) == pytest.approx(1.0)
+
+
+# ---------------------------------------------------------------------------- a config given by path
+def records_of(result: dict) -> list[tuple]:
+    return [(r["index"], r["world"], r["steps"], r["outcomes"], r["team_return"]) for r in result["records"]]
+
+
+@pytest.fixture(scope="module")
+def plain(trained, tmp_path_factory) -> dict[str, Any]:
+    """The trained pcdqn model saved by plain ``PCDQN.save()`` (no config in it or beside it), its run config and
+    a grid file describing the same run, each in a folder of its own; and the runner-written zip's evaluation."""
+    root = tmp_path_factory.mktemp("plain")
+    model, runner_zip = trained["pcdqn"]
+    for name in ("models", "run", "grids"):
+        (root / name).mkdir()
+    model.save(root / "models" / "x.zip")
+    (root / "run" / "config.yaml").write_text(yaml.safe_dump(run_config("pcdqn", {})))
+    grid = {"name": "g", "env": ENV, "algo": COMMON, "train": {"trials": 20, "interval": 10, "n_worlds": 2},
+            "variants": {"pcdqn": {}, "ablation": {"env": {"pheromone": False}}}, "grid": {"seed": [0, 1, 2]}}
+    (root / "grids" / "grid.yaml").write_text(yaml.safe_dump(grid, sort_keys=False))
+    return {"zip": root / "models" / "x.zip", "run": root / "run" / "config.yaml", "grid": root / "grids" / "grid.yaml",
+            "root": root, "expected": evaluate(runner_zip, trials=10, seed=3), "runner_zip": runner_zip}
+
+
+def write_grid(path: pathlib.Path, **sections: Any) -> pathlib.Path:
+    grid = {"name": "g", "env": ENV, "algo": COMMON, "train": {"n_worlds": 2}, **sections}
+    path.write_text(yaml.safe_dump(grid, sort_keys=False))
+    return path
+
+
+def test_a_pcdqn_save_zip_without_config_names_the_option(plain):
+    with zipfile.ZipFile(plain["zip"]) as archive:
+        assert CONFIG_MEMBER not in archive.namelist()
+    for call in (lambda: evaluate(plain["zip"], trials=1, seed=0), lambda: evaluate(plain["zip"], 1, 0, trust=True),
+                 lambda: read_run_config(plain["zip"])):
+        with pytest.raises(ValueError, match=r"x\.zip: no run config found: .*pass the config with --config FILE") as e:
+            call()
+        assert "\n" not in str(e.value)
+
+
+def test_a_pcdqn_save_zip_evaluates_with_a_run_config(plain):
+    result = evaluate(plain["zip"], trials=10, seed=3, config=plain["run"])
+    assert records_of(result) == records_of(plain["expected"]) and result["rates"] == plain["expected"]["rates"]
+    assert read_run_config(plain["zip"], config=plain["run"]) == run_config("pcdqn", {})
+
+
+def test_a_pcdqn_save_zip_evaluates_with_a_grid_file(plain):
+    result = evaluate(plain["zip"], trials=10, seed=3, config=plain["grid"])  # the first variant: pcdqn
+    assert records_of(result) == records_of(plain["expected"]) and result["rates"] == plain["expected"]["rates"]
+    assert records_of(evaluate(plain["zip"], trials=10, seed=3, config=plain["grid"], variant="pcdqn")) == \
+        records_of(plain["expected"])
+    config = read_run_config(plain["zip"], config=plain["grid"], variant="ablation")
+    assert config["env"]["pheromone"] is False and config["cell"] == {"variant": "ablation"}
+    ablation = evaluate(plain["zip"], trials=10, seed=3, config=plain["grid"], variant="ablation")
+    assert records_of(ablation) != records_of(plain["expected"])  # the variant's env, not the first one's
+    with pytest.raises(ValueError, match=r"grid\.yaml: no variant 'd3qn' in the grid; its variants: pcdqn, ablation$"):
+        evaluate(plain["zip"], trials=1, seed=0, config=plain["grid"], variant="d3qn")
+
+
+def test_the_given_config_wins_over_the_zips_own_and_nothing_is_unpickled(plain, monkeypatch, tmp_path):
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(run_config("pcdqn", {}, env={**ENV, "max_steps": 3})))
+    recorder = _Recorder(monkeypatch)
+    result = evaluate(plain["runner_zip"], trials=6, seed=3, config=tmp_path / "config.yaml")
+    assert max(r["steps"] for r in result["records"]) <= 3  # the given config's env, not the member's (20)
+    assert recorder.unpickling() == []
+    assert recorder.members == ["policy.pth"]  # the zip's sb3_pcdqn.yaml is not even opened
+
+
+def test_a_given_config_with_trust_loads_through_pcdqn_load(trained, plain, monkeypatch):
+    recorder = _Recorder(monkeypatch)
+    result = evaluate(plain["zip"], trials=10, seed=3, config=plain["run"], trust=True)
+    assert ("BaseAlgorithm.load", "PCDQN") in recorder.calls
+    assert records_of(result) == records_of(plain["expected"])
+    env, obs = make_minefield_vec_env(seed=1, **ENV), observation_batch(2)
+    actions, _ = load_policy(plain["zip"], env, trust=True, config=plain["grid"]).predict(obs, deterministic=True)
+    np.testing.assert_array_equal(actions, trained["pcdqn"][0].predict(obs, deterministic=True)[0])
+
+
+def test_a_grid_naming_several_cells_is_refused_in_one_line(plain, tmp_path):
+    path = write_grid(tmp_path / "grid.yaml", grid={"env.n_mines": [2, 3], "seed": [0, 1]})
+    with pytest.raises(ValueError) as error:
+        evaluate(plain["zip"], trials=1, seed=0, config=path)
+    message = str(error.value)
+    assert re.fullmatch(rf"{re.escape(str(path))}: variant 'pcdqn' names 2 cells of the grid \(env\.n_mines=2; "
+                        r"env\.n_mines=3\); "
+                        r"evaluation takes the config of one: .*", message), message
+    assert "\n" not in message
+    many = write_grid(tmp_path / "many.yaml", grid={"env.n_mines": list(range(7))})
+    with pytest.raises(ValueError, match=r"names 7 cells of the grid \(env\.n_mines=0; env\.n_mines=1; "
+                                         r"env\.n_mines=2; env\.n_mines=3; and 3 more\)"):
+        evaluate(plain["zip"], trials=1, seed=0, config=many)
+
+
+def test_a_grid_whose_network_does_not_fit_the_weights_is_refused(plain, tmp_path):
+    path = write_grid(tmp_path / "grid.yaml", algo={**COMMON, "net_arch": [64]})
+    with pytest.raises(ValueError, match=r"x\.zip: the saved weights do not fit the pcdqn network built from "
+                                         r".*grid\.yaml \(variant pcdqn\) .*saved \(256, 32\), built \(64, 32\)"):
+        evaluate(plain["zip"], trials=1, seed=0, config=path)
+
+
+def a_fifo_config(tmp: pathlib.Path) -> pathlib.Path:
+    os.mkfifo(tmp / "config.yaml")
+    return tmp / "config.yaml"
+
+
+def config_text(text: str | bytes) -> Callable[[pathlib.Path], pathlib.Path]:
+    def build(tmp: pathlib.Path) -> pathlib.Path:
+        (tmp / "config.yaml").write_bytes(text.encode() if isinstance(text, str) else text)
+        return tmp / "config.yaml"
+    return build
+
+
+ALGO_FLOATS = ("tau", "gamma", "exploration_fraction", "exploration_initial_eps", "exploration_final_eps")
+# case: (how the config file is made, a regex its one-line error matches)
+HOSTILE_CONFIGS: dict[str, tuple[Callable[[pathlib.Path], pathlib.Path], str]] = {
+    "missing": (lambda tmp: tmp / "nothing.yaml", r"nothing\.yaml: no such file$"),
+    "a_folder": (lambda tmp: tmp, r": is a folder, not a config file$"),
+    "a_fifo": (a_fifo_config, r"config\.yaml: not a regular file, so not a config file$"),
+    "too_large": (config_text("name: x\n" + "#" * (300 << 10)), r"config\.yaml: more than the 256 KiB a config file"),
+    "not_yaml": (config_text("env: {size: [8, }\n"), r"config\.yaml: not valid YAML"),
+    "a_list": (config_text("- pcdqn\n"), r"config\.yaml: a config must be a mapping .*got list$"),
+    "run_config_bad_learner": (config_text(yaml.safe_dump(run_config("ppo", {}))),
+                               r"config\.yaml: learner: must be one of pcdqn"),
+    "grid_unknown_key": (config_text("name: g\ncolour: red\n"), r"config\.yaml:2: colour: unknown key"),
+    "grid_too_many_runs": (config_text(yaml.safe_dump({"env": ENV, "grid": {"seed": list(range(200)),
+                                                                            "env.n_mines": list(range(60))}})),
+                           r"config\.yaml: the grid names 12000 runs, more than the 10000"),
+    "grid_exponential_runs": (config_text(yaml.safe_dump({"env": ENV, "grid": {f"env.{k}": [0.1, 0.2] for k in (
+        "sigma", "lambda_", "beta", "evaporation", "diffusion", "c", "turn_penalty", "stop_penalty", "potential_gamma",
+        "gauss_b", "gauss_a", "eps_0")} | {f"algo.{k}": [0.1, 0.2] for k in ALGO_FLOATS}})),  # 2**17 runs: minutes
+                              r"config\.yaml: the grid names 131072 runs, more than the 10000"),
+}
+
+
+@pytest.mark.parametrize("case", list(HOSTILE_CONFIGS))
+def test_a_hostile_config_file_gives_one_clear_line_quickly(plain, tmp_path, case):
+    from cli_helpers import time_limit
+
+    build, expected = HOSTILE_CONFIGS[case]
+    path = build(tmp_path)
+    for call in (lambda: evaluate(plain["zip"], trials=1, seed=0, config=path),
+                 lambda: read_run_config(plain["zip"], config=path)):
+        with time_limit(10), pytest.raises((ValueError, FileNotFoundError)) as error:
+            call()
+        message = str(error.value)
+        assert re.search(expected, message), message
+        assert "\n" not in message and len(message) < 700 and str(path) in message, message
+
+
+def test_variant_goes_with_a_grid_file(plain):
+    with pytest.raises(ValueError, match=r"^variant 'pcdqn' picks a variant of a grid file given as the config"):
+        evaluate(plain["zip"], trials=1, seed=0, variant="pcdqn")
+    with pytest.raises(ValueError, match=r"config\.yaml: a run config .*of variant 'pcdqn': variant 'ablation' picks"):
+        evaluate(plain["zip"], trials=1, seed=0, config=plain["run"], variant="ablation")
+    assert records_of(evaluate(plain["zip"], trials=10, seed=3, config=plain["run"], variant="pcdqn")) == \
+        records_of(plain["expected"])
+
+
+def test_cli_evaluates_a_pcdqn_save_zip_with_config(plain, tmp_path):
+    from cli_helpers import CLI
+
+    shutil.copy(plain["zip"], tmp_path / "x.zip")
+    shutil.copy(plain["run"], tmp_path / "config-of-x.yaml")
+    shutil.copy(plain["grid"], tmp_path / "grid.yaml")
+    runs = {}
+    for name, extra in {"none": [], "run": ["--config", "config-of-x.yaml"],
+                        "grid": ["--config", "grid.yaml", "--variant", "pcdqn"]}.items():
+        runs[name] = subprocess.run([*CLI, "evaluate", "x.zip", "--trials", "10", "--seed", "3", *extra,
+                                     *(["--csv", f"{name}.csv"] if extra else [])],
+                                    cwd=tmp_path, capture_output=True, text=True, timeout=180)
+    assert runs["none"].returncode == 2 and runs["none"].stdout == "", runs["none"]
+    lines = runs["none"].stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sb3-pcdqn evaluate: error: x.zip: no run config found"), lines
+    assert "--config FILE" in lines[0]
+    expected = [f"  {name:<10} {rate:7.2%}" for name, rate in plain["expected"]["rates"].items()]
+    for name in ("run", "grid"):
+        assert runs[name].returncode == 0, runs[name].stderr
+        assert runs[name].stdout.splitlines()[1:] == expected
+        with open(tmp_path / f"{name}.csv", newline="") as f:
+            assert [int(r["trial"]) for r in csv.DictReader(f)] == list(range(10))
+
+
+# ---------------------------------------------------------------------------- bounds
+def test_a_config_beyond_max_steps_is_refused_at_once(trained, tmp_path):
+    from cli_helpers import time_limit
+
+    path = model_with(pcdqn_config(env__max_steps=1_000_000_000))(trained, tmp_path)
+    for trust in (False, True):
+        with time_limit(5), pytest.raises(ValueError) as error:
+            evaluate(path, trials=5, seed=0, trust=trust, csv_path=tmp_path / "t.csv", gif_path=tmp_path / "t.gif")
+        message = str(error.value)
+        assert message.startswith(f"{path}:{CONFIG_MEMBER}: env: not a valid minefield: max_steps must be an integer "
+                                  "in [1, 10000], got 1000000000"), message
+        assert "\n" not in message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]
+
+
+def test_cli_refuses_a_config_beyond_max_steps(trained, tmp_path):
+    from cli_helpers import CLI
+
+    model_with(pcdqn_config(env__max_steps=1_000_000_000))(trained, tmp_path)
+    proc = subprocess.run([*CLI, "evaluate", "model.zip", "--trials", "5", "--csv", "out/t.csv", "--gif", "out/t.gif"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stdout == "" and "Traceback" not in proc.stderr, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert lines == [f"sb3-pcdqn evaluate: error: model.zip:{CONFIG_MEMBER}: env: not a valid minefield: max_steps "
+                     "must be an integer in [1, 10000], got 1000000000"], lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]
+
+
+def test_a_config_at_max_steps_evaluates(trained, tmp_path):
+    path = model_with(pcdqn_config(env__max_steps=10_000))(trained, tmp_path)
+    assert sum(evaluate(path, trials=1, seed=0, n_worlds=1)["rates"].values()) == pytest.approx(1.0)
+
+
+def test_a_step_that_senses_too_many_cells_is_refused_before_the_env_is_built(trained, tmp_path, monkeypatch):
+    from cli_helpers import time_limit
+
+    import sb3_pcdqn.experiments.evaluate as module
+
+    built: list[dict] = []
+    monkeypatch.setattr(module, "make_minefield_vec_env",
+                        lambda *a, **k: built.append(k) or make_minefield_vec_env(*a, **k))
+    path = model_with(pcdqn_config(env__sense_range=200, train__n_worlds=100))(trained, tmp_path)
+    with time_limit(5), pytest.raises(ValueError, match=r"sb3_pcdqn\.yaml: env: 200 agents \(100 worlds of 2\) each "
+                                                       r"sensing 127229 cells a step \(8 sonar rays and the attractor "
+                                                       r"disc of sense_range 200\) .*more than an evaluation senses"):
+        evaluate(path, trials=1, seed=0)
+    assert built == []
+    assert sum(evaluate(path, trials=1, seed=0, n_worlds=2)["rates"].values()) == pytest.approx(1.0)
+    assert len(built) == 1
+
+
+@pytest.fixture(scope="module")
+def wide(tmp_path_factory) -> pathlib.Path:
+    """An untrained pcdqn of net_arch [1024, 1024], saved as the runner does (its weights fit its config)."""
+    algo = {"net_arch": [1024, 1024]}
+    model = PCDQN("MlpPolicy", make_minefield_vec_env(seed=0, **ENV), seed=0, policy_kwargs=algo, **COMMON)
+    return save_like_runner(model, tmp_path_factory.mktemp("wide") / "model.zip", run_config("pcdqn", algo))
+
+
+def test_a_step_through_too_large_a_network_is_refused_before_the_env_is_built(wide):
+    from cli_helpers import time_limit
+
+    with time_limit(5), pytest.raises(ValueError, match=r"sb3_pcdqn\.yaml: algo: one step of 16384 agents \(8192 "
+                                                       r"worlds of 2\) through the pcdqn network .*1024, 1024.* "
+                                                       r"takes 17\d{9} multiply-adds .*more than an evaluation"):
+        evaluate(wide, trials=1, seed=0, n_worlds=8192)
+    assert sum(evaluate(wide, trials=2, seed=0)["rates"].values()) == pytest.approx(1.0)
+
+
+# ---------------------------------------------------------------------------- the GIF shows the CSV's trials
+def test_the_gif_draws_the_csvs_trials_with_their_numbers(trained, tmp_path, monkeypatch):
+    from PIL import ImageDraw
+
+    captions: list[str] = []
+    text = ImageDraw.ImageDraw.text
+    monkeypatch.setattr(ImageDraw.ImageDraw, "text", lambda self, xy, t, *a, **k: captions.append(t) or text(
+        self, xy, t, *a, **k))
+    out = evaluate(trained["pcdqn"][1], trials=7, seed=5, csv_path=tmp_path / "t.csv", gif_path=tmp_path / "t.gif")
+    with open(tmp_path / "t.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    by_trial = {int(r["trial"]): r for r in rows}
+    records = {r["index"]: r for r in out["records"]}
+    assert len(out["gif"]) == 3 and {d["world"] for d in out["gif"]} == {0}
+    assert [d["trial"] for d in out["gif"]] == [int(r["trial"]) for r in rows if r["world"] == "0"][:3]
+    for drawn in out["gif"]:
+        row, record = by_trial[drawn["trial"]], records[drawn["trial"]]
+        assert drawn["outcomes"] == record["outcomes"]
+        assert [int(row[o]) for o in OUTCOMES] == [drawn["outcomes"].count(o) for o in OUTCOMES]
+    assert [d["trial"] for d in out["gif"]] != [0, 1, 2]  # world 1 finished trials among them: numbers differ
+    # one frame per step of each drawn trial and one for its start, captioned with the CSV's number and the world
+    steps = [int(by_trial[d["trial"]]["steps"]) for d in out["gif"]]
+    expected = [f"trial {d['trial']}  world 0  step {s}" for d, n in zip(out["gif"], steps) for s in range(n + 1)]
+    assert captions == expected
+    with Image.open(tmp_path / "t.gif") as gif:
+        assert gif.n_frames == sum(steps) + len(steps)
+
+
+def test_the_gif_draws_the_first_finished_trials_world_when_world_0_has_none(trained, tmp_path):
+    first = {}
+    for seed in range(30):
+        record = evaluate(trained["pcdqn"][1], trials=1, seed=seed, n_worlds=8)["records"][0]
+        first.setdefault(record["world"] != 0, (seed, record))
+    assert True in first, first  # some seed ends a trial of another world first
+    seed, record = first[True]
+    out = evaluate(trained["pcdqn"][1], trials=1, seed=seed, n_worlds=8, gif_path=tmp_path / "t.gif")
+    assert out["gif"] == [{"trial": 0, "world": record["world"], "outcomes": record["outcomes"]}]
+
+
+def test_a_large_field_gif_stays_small(trained, tmp_path):
+    path = model_with(pcdqn_config(env__size=256, env__n_mines=500, env__max_steps=200, train__n_worlds=1))(
+        trained, tmp_path)
+    out = evaluate(path, trials=1, seed=0, gif_path=tmp_path / "t.gif")
+    with Image.open(tmp_path / "t.gif") as gif:
+        assert gif.size == (1024, 1024 + 14)
+        assert gif.n_frames <= (1 << 26) // (1024 * 1038)
+    assert len(out["gif"]) <= 1

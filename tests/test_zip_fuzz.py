@@ -141,6 +141,10 @@ def _cli_case(case: str, root: pathlib.Path, model: dict[str, Any]) -> tuple[sub
         buffer = io.BytesIO()
         torch.save({"w": _Touch(cwd / "pwned")}, buffer)
         data = _rezip(members, "policy.pth", buffer.getvalue())
+    elif case == "max_steps_beyond_the_bound":  # evaluated for ever before max_steps had a bound
+        config = yaml.safe_load(members[CONFIG_MEMBER])
+        config["env"]["max_steps"] = 10**9
+        data = _rezip(members, CONFIG_MEMBER, yaml.safe_dump(config).encode())
     else:  # config_not_a_mapping
         data = _rezip(members, CONFIG_MEMBER, yaml.safe_dump(["pcdqn", ENV]).encode())
     (cwd / "model.zip").write_bytes(data)
@@ -154,6 +158,8 @@ CLI_CASES = {
     "damaged_policy": "model.zip: 'policy.pth' is not a PyTorch file, or a damaged one",
     "pickle_in_policy": "model.zip: 'policy.pth' is not a plain tensor file",
     "config_not_a_mapping": "model.zip:sb3_pcdqn.yaml: the run config must be a mapping, got list",
+    "max_steps_beyond_the_bound": "model.zip:sb3_pcdqn.yaml: env: not a valid minefield: max_steps must be an integer "
+                                  "in [1, 10000], got 1000000000",
 }
 
 

@@ -27,6 +27,11 @@ MAX_SIZE = 256
 MAX_AGENTS = 1024
 MAX_SENSE_RANGE = 256
 MAX_WORLD_CELLS = 1 << 26  # cells of all worlds' padded grids together (n_worlds x (size + 2 sense_range)^2)
+# the longest trial: an agent crosses the largest field (256 x 256) in at most 255 moves (Chebyshev
+# distance; turn5 takes a few more to turn), and the shipped grids give 2 x size (grids/scale.yaml: 120
+# steps on 64 x 64, so 512 on 256 x 256); 10000 leaves room for 20 times that, and keeps the time of one
+# trial, and of every evaluation of a saved config (sb3_pcdqn/experiments/evaluate.py), bounded
+MAX_STEPS = 10_000
 ID_ENCODINGS = ("onehot", "scalar")
 DEPOSIT_MODES = ("arrival", "trail")
 ATTRACTOR_RULES = ("argmax", "proportional")
@@ -41,7 +46,7 @@ class MinefieldConfig:
     :param n_agents: agents per world, 1 to 1024.
     :param n_mines: mines per world.
     :param n_targets: targets per world; agent i heads for target ``i % n_targets``.
-    :param max_steps: a trial ends after this many steps (the survivors time out).
+    :param max_steps: a trial ends after this many steps (the survivors time out); 1 to 10000.
     :param sense_range: sonar ray length and radius of the attractor candidates, in cells; 1 to 256.
     :param actions: ``"compass8"`` (8 absolute moves N, NE, ..., NW) or ``"turn5"``
         (turn -90/-45/0/+45/+90 degrees, then move one cell).
@@ -136,7 +141,7 @@ class MinefieldConfig:
         _int_in("n_agents", self.n_agents, 1, MAX_AGENTS, f"[1, {MAX_AGENTS}]")
         _int_at_least("n_mines", self.n_mines, 0)
         _int_in("n_targets", self.n_targets, 1, self.n_agents, "1..n_agents")
-        _int_at_least("max_steps", self.max_steps, 1)
+        _int_in("max_steps", self.max_steps, 1, MAX_STEPS, f"[1, {MAX_STEPS}]")
         _int_in("sense_range", self.sense_range, 1, MAX_SENSE_RANGE, f"[1, {MAX_SENSE_RANGE}]")
         _choice("actions", self.actions, ACTION_SETS)
         _int_in("min_start_distance", self.min_start_distance, 0, self.size - 1, "0..size-1")
