@@ -18,14 +18,14 @@ def run_random_demo(trials: int = 1000, n_worlds: int = 32, seed: int = 0, progr
 
     Actions are uniform and drawn from a generator seeded with ``seed``, so a seed gives the same rates.
     """
-    from tqdm import tqdm
+    from sb3_pcdqn.progress import Progress
 
     env = make_minefield_vec_env(n_worlds=n_worlds, seed=seed, **knobs)  # type: ignore[arg-type]
     env.reset()
     rng = np.random.default_rng(seed)
     counts = dict.fromkeys(OUTCOMES, 0)
     done_trials = 0
-    bar = tqdm(total=trials, unit="trial", disable=not progress, file=sys.stderr)
+    bar = Progress(trials, "trial", desc="demo", enabled=progress)
     while done_trials < trials:
         actions = rng.integers(0, env.config.n_actions, size=env.num_envs)
         _, _, _, infos = env.step(actions)
@@ -35,7 +35,7 @@ def run_random_demo(trials: int = 1000, n_worlds: int = 32, seed: int = 0, progr
                 for name in OUTCOMES:
                     counts[name] += record[name]
                 done_trials += 1
-                bar.update(1)
+        bar.update(done_trials)
     bar.close()
     total = sum(counts.values())
     return {name: counts[name] / total for name in OUTCOMES}
@@ -78,34 +78,37 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
     train = verbs.add_parser("train", help="train one run (default: PCDQN on the paper setup, 2000 trials)")
-    train.add_argument("config", nargs="?", help="a grid-style YAML file (default: the paper setup)")
+    train.add_argument("config", nargs="?", help="a grid-style YAML file, or the name of a shipped grid "
+                                                 f"({_SHIPPED}; default: the paper setup)")
     train.add_argument("--variant", help="the variant to train (default: the file's first)")
     train.add_argument("--seed", type=_non_negative_int, default=None, help="seed (default: the file's first, or 0)")
     train.add_argument("--trials", type=_positive_int, default=None, help="trials to train (default 2000)")
     train.add_argument("--out", help="run folder (default: runs/<run id>)")
     train.add_argument("--force", action="store_true", help="replace a finished run folder")
-    train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-
+    train.add_argument("--no-progress", action="store_true", help="hide the progress display")
     train.add_argument("--override", action="append", default=[], metavar="FILE",
                        help="a fragment (env/algo/train, e.g. a tuning best.yaml) laid over the config")
+    _add_training_arguments(train)
 
     grid = verbs.add_parser("grid", help="run every cell x seed of a grid file, resumably, then report")
-    grid.add_argument("config", help="the grid YAML file (see grids/)")
+    grid.add_argument("config", help=f"a grid YAML file, or the name of a shipped grid ({_SHIPPED})")
     grid.add_argument("--override", action="append", default=[], metavar="FILE",
                       help="a fragment (env/algo/train, e.g. a tuning best.yaml) laid over the file")
     grid.add_argument("--out", help="output folder (default: reports/<grid name>)")
     grid.add_argument("--jobs", type=_positive_int, default=1, help="runs in parallel processes (default 1)")
     grid.add_argument("--storage", help="SQLAlchemy URL (e.g. PostgreSQL) of a grid shared by several workers")
     grid.add_argument("--study", help="study name in the storage (default: grid-<name>)")
-    grid.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    grid.add_argument("--no-progress", action="store_true", help="hide the progress display")
+    _add_training_arguments(grid)
 
     tune = verbs.add_parser("tune", help="Optuna search over sigma, lambda, beta, rho, c (and RL knobs)")
-    tune.add_argument("config", help="a tune YAML file: a grid file with a search: block")
+    tune.add_argument("config", help="a tune YAML file (a grid file with a search: block), or a shipped one (tune)")
     tune.add_argument("--out", required=True, help="output folder (study.db, trials.csv, best.yaml, PNGs)")
     tune.add_argument("--trials", type=_positive_int, default=20, help="COMPLETE trials the study needs (default 20)")
     tune.add_argument("--jobs", type=_positive_int, default=1, help="local worker processes (default 1)")
     tune.add_argument("--storage", help="SQLAlchemy URL of a shared study (default: sqlite under --out)")
     tune.add_argument("--study", help="study name (default: the file's name)")
+    tune.add_argument("--no-progress", action="store_true", help="no line per finished trial")
 
     report = verbs.add_parser("report", help="intervals.csv, summary.csv and plots from a grid folder")
     report.add_argument("folder", help="a grid output folder")
@@ -120,11 +123,64 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--trials", type=_positive_int, default=100, help="trials to run (default 100)")
     evaluate.add_argument("--seed", type=_non_negative_int, default=0, help="env seed (default 0)")
     evaluate.add_argument("--csv", help="write the trial records to this CSV file")
-    evaluate.add_argument("--gif", help="write an animated GIF of the first trials of world 0")
+    evaluate.add_argument("--gif", help="write an animated GIF of the first trials of world 0, numbered as in the CSV")
+    evaluate.add_argument("--config", metavar="FILE",
+                          help="a run's config.yaml or a grid file (or a shipped grid's name), for a zip saved by "
+                               "PCDQN.save(); wins over the zip's own config")
+    evaluate.add_argument("--variant", metavar="V",
+                          help="with a grid file as --config: its variant (default: the file's first); it must name "
+                               "one cell")
     evaluate.add_argument("--trust", action="store_true",
                           help="load the zip with SB3's full loader, which unpickles it: this can run "
                                "arbitrary code, use it only for files you trust")
     return parser
+
+
+def _add_training_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--device`` and ``--tensorboard-log``, as rl-zoo3's ``train`` takes them."""
+    parser.add_argument("--device", default="auto",
+                        help="torch device of the learners: auto (CUDA if available), cpu, cuda, cuda:1, ... "
+                             "(default auto; results are bit for bit reproducible on the CPU)")
+    parser.add_argument("-tb", "--tensorboard-log", metavar="DIR", default=None,
+                        help="write SB3's tensorboard logs of each run into DIR/<run id>_1 (needs tensorboard)")
+
+
+def _training_options(args: argparse.Namespace) -> dict[str, str | None]:
+    """The ``device`` and ``tensorboard_log`` of a command line, checked before any run starts."""
+    import torch
+
+    try:
+        device = str(torch.device(args.device)) if args.device != "auto" else "auto"
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"--device {args.device}: {err}") from None
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {args.device}: no CUDA device is available here; use cpu or auto")
+    if args.tensorboard_log is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("tensorboard") is None:
+            raise ValueError('--tensorboard-log needs tensorboard: pip install "sb3-pcdqn[tensorboard]"')
+    return {"device": device, "tensorboard_log": args.tensorboard_log}
+
+
+def _config_path(text: str) -> str:
+    """A config named on the command line: an existing file, or a shipped grid's name (see :mod:`.grids`)."""
+    from sb3_pcdqn.experiments.config import ConfigError
+    from sb3_pcdqn.grids import resolve
+
+    path = resolve(text)
+    if not path.exists():
+        raise ConfigError(f"no such file, and not the name of a shipped grid ({_SHIPPED})", text)
+    return str(path)
+
+
+def _shipped_names() -> str:
+    from sb3_pcdqn.grids import shipped
+
+    return ", ".join(shipped())
+
+
+_SHIPPED = _shipped_names()
 
 
 def _fail(verb: str, message: object) -> int:
@@ -156,8 +212,9 @@ def _train(args: argparse.Namespace) -> int:
     from sb3_pcdqn.experiments.config import default_grid, load_grid
     from sb3_pcdqn.experiments.runner import is_finished, run_one
 
+    training = _training_options(args)
     if args.config:
-        grid = load_grid(args.config, overrides=tuple(args.override))
+        grid = load_grid(_config_path(args.config), overrides=tuple(args.override))
     else:
         grid = default_grid()
         if args.override:
@@ -183,8 +240,12 @@ def _train(args: argparse.Namespace) -> int:
     if is_finished(out) and not args.force:
         raise ValueError(f"{out} holds a finished run; use --force to replace it or --out for another folder")
     print(f"training {run.learner} ({run.run_id}) for {run.train.trials} trials -> {out}", file=sys.stderr)
-    info = run_one(run, out, progress=not args.no_progress)
+    info = run_one(run, out, progress=not args.no_progress, **training)  # type: ignore[arg-type]
+    last = info["last_interval"]
     print(f"finished {info['trials']} trials, {info['timesteps']} timesteps in {info['wall_time_s']:.1f} s: {out}")
+    print(f"last {last['last'] - last['first'] + 1} trials ({last['first']}-{last['last']}), share of agents:")
+    _print_rates(last["rates"])
+    print(f"next: sb3-pcdqn evaluate {out / 'model.zip'} --trials 100 --seed 0")
     return 0
 
 
@@ -194,10 +255,11 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from sb3_pcdqn.experiments.config import load_grid
     from sb3_pcdqn.experiments.grid import run_grid
 
-    grid = load_grid(args.config, overrides=tuple(args.override))
+    training = _training_options(args)
+    grid = load_grid(_config_path(args.config), overrides=tuple(args.override))
     out = Path(args.out) if args.out else Path("reports") / grid.name
     result = run_grid(grid, out, jobs=args.jobs, progress=not args.no_progress, command=["sb3-pcdqn", *argv],
-                      storage=args.storage, study_name=args.study)
+                      storage=args.storage, study_name=args.study, **training)  # type: ignore[arg-type]
     print(f"{out}: {len(result.done)} runs done, {len(result.skipped)} already finished, {len(result.failed)} failed")
     for run_id, error in sorted(result.failed.items()):
         print(f"  failed {run_id}: {error}", file=sys.stderr)
@@ -209,25 +271,30 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
 def _tune(args: argparse.Namespace) -> int:
     from sb3_pcdqn.experiments.tune import run_tune
 
-    result = run_tune(args.config, args.out, n_trials=args.trials, jobs=args.jobs, storage=args.storage,
-                      study_name=args.study)
+    result = run_tune(_config_path(args.config), args.out, n_trials=args.trials, jobs=args.jobs,
+                      storage=args.storage, study_name=args.study, progress=not args.no_progress)
     print(f"{args.out}: {result['complete']} COMPLETE trials")
     if "best_value" in result:
         print(f"  best mean success {result['best_value']:.4f}: {result['best_params']}")
     for path in result["paths"].values():
         print(f"  wrote {path}")
-    print(f"  open the study with: {result['dashboard']}")
+    print(f"  browse the study: {result['dashboard']}")
     return 0
 
 
 def _report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.report import write_report
+    from sb3_pcdqn.experiments.report import has_finished_runs, write_report
 
-    if not Path(args.folder).is_dir():
+    folder = Path(args.folder)
+    if not folder.is_dir():
         raise ValueError(f"{args.folder}: no such folder")
-    for path in write_report(args.folder).values():
+    from_intervals = not has_finished_runs(folder) and (folder / "intervals.csv").is_file()
+    if from_intervals:
+        print(f"{folder} holds no finished runs: rebuilding the summary and plots from its intervals.csv",
+              file=sys.stderr)
+    for path in write_report(folder, from_intervals=from_intervals).values():
         print(f"wrote {path}")
     return 0
 
@@ -249,7 +316,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     from sb3_pcdqn.experiments.evaluate import evaluate
 
     result = evaluate(args.zip, trials=args.trials, seed=args.seed, csv_path=args.csv, gif_path=args.gif,
-                      trust=args.trust)
+                      trust=args.trust, config=_config_path(args.config) if args.config else None,
+                      variant=args.variant)
     print(f"{args.zip}: {args.trials} greedy trials (seed {args.seed})")
     _print_rates(result["rates"])
     return 0
