@@ -16,6 +16,7 @@ import importlib.util
 import io
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -105,9 +106,13 @@ def _trials(storage: optuna.storages.RDBStorage, name: str) -> list[optuna.trial
     return optuna.load_study(study_name=name, storage=storage).get_trials(deepcopy=False)
 
 
+_TRIAL_LINE = re.compile(r"tune \S+: trial \d+ (COMPLETE|PRUNED|FAIL)\b.*; \d+/\d+ complete$")
+
+
 def _one_error_line(proc: subprocess.CompletedProcess[str], verb: str = "tune") -> str:
-    """The CLI's single ``sb3-pcdqn VERB: error: ...`` line (and nothing else on stderr)."""
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    """The CLI's single ``sb3-pcdqn VERB: error: ...`` line (and nothing else on stderr but the progress
+    lines of finished trials)."""
+    lines = [line for line in proc.stderr.splitlines() if line.strip() and not _TRIAL_LINE.fullmatch(line)]
     assert "Traceback" not in proc.stderr, proc.stderr
     assert len(lines) == 1 and lines[0].startswith(f"sb3-pcdqn {verb}: error: "), proc.stderr
     return lines[0]
@@ -329,13 +334,13 @@ def test_sqlite_tune_end_to_end_outputs_feed_train_and_include(tmp_path: Path) -
             assert low <= float(row[f"params_env.{knob}"]) <= high, (knob, row)
 
     # one progress line per finished trial: number, state, value, the best so far, the COMPLETE count
-    lines = [line for line in proc.stderr.splitlines() if line.startswith("tune tiny: trial ")]
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("tune tinytune: trial ")]
     assert len(lines) == 3, proc.stderr
     best_so_far = -1.0
     for k, (line, row) in enumerate(zip(lines, sorted(complete, key=lambda r: int(r["number"])))):
         value = float(row["value"])
         best_so_far = max(best_so_far, value)
-        assert line.startswith(f"tune tiny: trial {row['number']} COMPLETE, value {value:.4f}; "
+        assert line.startswith(f"tune tinytune: trial {row['number']} COMPLETE, value {value:.4f}; "
                                f"best {best_so_far:.4f} (trial "), line
         assert line.endswith(f"; {k + 1}/3 complete"), line
     assert "\r" not in proc.stderr
@@ -508,6 +513,9 @@ def test_a_study_whose_trials_all_diverge_stops_with_one_line(tmp_path: Path, jo
     assert proc.returncode == 2
     line = _one_error_line(proc)
     assert "10 trials of the study diverged" in line and "non-finite loss" in line and "search" in line, line
+    progress = [line for line in proc.stderr.splitlines() if _TRIAL_LINE.fullmatch(line)]
+    assert len(progress) >= 10 and all(" FAIL (diverged); no COMPLETE trial yet; 0/1 complete" in p
+                                       for p in progress), proc.stderr
 
 
 def test_sampler_seed_is_the_files_for_the_first_worker_of_a_new_study_only() -> None:
