@@ -10,6 +10,7 @@ import numpy as np
 
 from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+from sb3_pcdqn.grids import shipped
 
 
 def run_random_demo(trials: int = 1000, n_worlds: int = 32, seed: int = 0, progress: bool = True,
@@ -145,7 +146,7 @@ def _add_training_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write SB3's tensorboard logs of each run into DIR/<run id>_1 (needs tensorboard)")
 
 
-def _training_options(args: argparse.Namespace) -> dict[str, str | None]:
+def _training_options(args: argparse.Namespace) -> tuple[str, str | None]:
     """The ``device`` and ``tensorboard_log`` of a command line, checked before any run starts."""
     import torch
 
@@ -160,7 +161,7 @@ def _training_options(args: argparse.Namespace) -> dict[str, str | None]:
 
         if importlib.util.find_spec("tensorboard") is None:
             raise ValueError('--tensorboard-log needs tensorboard: pip install "sb3-pcdqn[tensorboard]"')
-    return {"device": device, "tensorboard_log": args.tensorboard_log}
+    return device, args.tensorboard_log
 
 
 def _config_path(text: str) -> str:
@@ -174,13 +175,7 @@ def _config_path(text: str) -> str:
     return str(path)
 
 
-def _shipped_names() -> str:
-    from sb3_pcdqn.grids import shipped
-
-    return ", ".join(shipped())
-
-
-_SHIPPED = _shipped_names()
+_SHIPPED = ", ".join(shipped())  # the shipped grids' names, for help texts and messages
 
 
 def _fail(verb: str, message: object) -> int:
@@ -212,7 +207,7 @@ def _train(args: argparse.Namespace) -> int:
     from sb3_pcdqn.experiments.config import default_grid, load_grid
     from sb3_pcdqn.experiments.runner import is_finished, run_one
 
-    training = _training_options(args)
+    device, tensorboard_log = _training_options(args)
     if args.config:
         grid = load_grid(_config_path(args.config), overrides=tuple(args.override))
     else:
@@ -240,7 +235,7 @@ def _train(args: argparse.Namespace) -> int:
     if is_finished(out) and not args.force:
         raise ValueError(f"{out} holds a finished run; use --force to replace it or --out for another folder")
     print(f"training {run.learner} ({run.run_id}) for {run.train.trials} trials -> {out}", file=sys.stderr)
-    info = run_one(run, out, progress=not args.no_progress, **training)  # type: ignore[arg-type]
+    info = run_one(run, out, progress=not args.no_progress, device=device, tensorboard_log=tensorboard_log)
     last = info["last_interval"]
     print(f"finished {info['trials']} trials, {info['timesteps']} timesteps in {info['wall_time_s']:.1f} s: {out}")
     print(f"last {last['last'] - last['first'] + 1} trials ({last['first']}-{last['last']}), share of agents:")
@@ -255,11 +250,11 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from sb3_pcdqn.experiments.config import load_grid
     from sb3_pcdqn.experiments.grid import run_grid
 
-    training = _training_options(args)
+    device, tensorboard_log = _training_options(args)
     grid = load_grid(_config_path(args.config), overrides=tuple(args.override))
     out = Path(args.out) if args.out else Path("reports") / grid.name
     result = run_grid(grid, out, jobs=args.jobs, progress=not args.no_progress, command=["sb3-pcdqn", *argv],
-                      storage=args.storage, study_name=args.study, **training)  # type: ignore[arg-type]
+                      storage=args.storage, study_name=args.study, device=device, tensorboard_log=tensorboard_log)
     print(f"{out}: {len(result.done)} runs done, {len(result.skipped)} already finished, {len(result.failed)} failed")
     for run_id, error in sorted(result.failed.items()):
         print(f"  failed {run_id}: {error}", file=sys.stderr)
