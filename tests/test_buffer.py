@@ -1,4 +1,4 @@
-"""PrioritizedReplayBuffer (SPEC section 5): storage, n-step folding, proportional sampling, IS weights.
+"""PrioritizedReplayBuffer (README, PCDQN): storage, n-step folding, proportional sampling, IS weights.
 
 Every expectation is a hand-computed literal (returns, discounts, probabilities, weights); the buffer's
 own code is never re-used as the oracle.

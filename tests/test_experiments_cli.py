@@ -1,4 +1,4 @@
-"""End to end: the installed ``sb3-pcdqn`` command on grids, runs, reports and saved models (SPEC 1, 6).
+"""End to end: the installed ``sb3-pcdqn`` command on grids, runs, reports and saved models (README, Command line).
 
 Every test runs the CLI as a user would, in a subprocess whose working folder is a pytest tmp folder.
 One small copy of ``grids/smoke.yaml`` (40 trials instead of 60) is run once per module, with

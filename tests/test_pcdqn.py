@@ -1,4 +1,4 @@
-"""PCDQN (SPEC section 5): double targets, annealed beta, learning, trial budgets, SB3 plumbing, save/load."""
+"""PCDQN (README, PCDQN): double targets, annealed beta, learning, trial budgets, SB3 plumbing, save/load."""
 
 from __future__ import annotations
 

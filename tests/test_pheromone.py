@@ -1,4 +1,4 @@
-"""The digital pheromone medium against hand-computed values of eq. 6-10 (SPEC section 3).
+"""The digital pheromone medium against hand-computed values of eq. 6-10 (docs/environment.md, Pheromone medium).
 
 Every expected number below was worked out by hand from the equations and is written as a literal
 (or literal arithmetic); the code under test is never used as its own oracle.

@@ -1,4 +1,4 @@
-"""DuelingDQNPolicy (SPEC section 5): eq. 5 aggregation, plain head, default trunk, stream layers."""
+"""DuelingDQNPolicy (README, PCDQN): eq. 5 aggregation, plain head, default trunk, stream layers."""
 
 from __future__ import annotations
 

@@ -32,7 +32,7 @@ def _core_or_reject(knobs: dict[str, Any], n_worlds: int, seed: int) -> Minefiel
     config = MinefieldConfig.from_kwargs(**knobs)
     try:
         return MinefieldCore(config, n_worlds, seed)
-    except ValueError as exc:  # a field too crowded for min_start_distance (SPEC: refused at construction)
+    except ValueError as exc:  # too crowded for min_start_distance (docs/environment.md, Field and placement)
         if "min_start_distance" in str(exc):
             reject()
         raise

@@ -1,4 +1,4 @@
-"""Sonar (SPEC section 2) on small hand-drawn fields, every expected 16-vector written out by hand.
+"""Sonar (docs/environment.md, Sonar) on small hand-drawn fields, every expected 16-vector written out by hand.
 
 Row order of ``core.sonar()``: 0-7 obstacle rays N, NE, E, SE, S, SW, W, NW (north is +y), 8-15 agent
 rays in the same order. Signal 1/r, r = cells to the first obstacle (1 = adjacent), 0 beyond

@@ -1,4 +1,5 @@
-"""One step of the world (SPEC section 2): move, hit, arrive, collide, time out, and each reward term.
+"""One step of the world (docs/environment.md, Rules of a step; Rewards): move, hit, arrive, collide,
+time out, and each reward term.
 
 Every expectation is computed by hand from a hand-drawn field. Unless a test says otherwise every
 reward weight is 0 and pheromone is off, so the shaped branch of eq. 11 is 0 and only the term under

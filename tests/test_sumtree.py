@@ -1,4 +1,4 @@
-"""SumTree of the prioritized replay buffer (SPEC section 5): totals and prefix-sum search.
+"""SumTree of the prioritized replay buffer (README, PCDQN): totals and prefix-sum search.
 
 Expectations are hand-computed literals or an independent numpy oracle (``np.cumsum`` + ``np.searchsorted``
 over a plain mirror of the leaves); the tree's own arithmetic is never used as the oracle.

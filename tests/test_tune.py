@@ -1,4 +1,5 @@
-"""Optuna tuning through the installed ``sb3-pcdqn tune`` command (SPEC 7; :mod:`sb3_pcdqn.experiments.tune`).
+"""Optuna tuning through the installed ``sb3-pcdqn tune`` command (README, Command line;
+:mod:`sb3_pcdqn.experiments.tune`).
 
 Every test runs the CLI as a user would, in a subprocess whose working folder is a pytest tmp folder,
 on a tiny tune file (8x8 field, 2 agents, 60 training trials: one Optuna trial takes a few seconds).

@@ -1,4 +1,4 @@
-"""MinefieldVecEnv (SPEC section 4): slots, done/padding life cycle, trial records, seeding, SB3 API."""
+"""MinefieldVecEnv (docs/environment.md, VecEnv): slots, done/padding life cycle, trial records, seeding, SB3 API."""
 
 from __future__ import annotations
 

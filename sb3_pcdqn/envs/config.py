@@ -1,8 +1,9 @@
 """Knobs of the Minefield Navigation Environment and its pheromone medium, validated once.
 
-Every knob of the world (SPEC section 2) and of the digital pheromone medium (section 3) lives in
-one frozen dataclass, :class:`MinefieldConfig`. ``validate()`` checks each knob against its allowed
-range and raises ``ValueError`` naming the knob and the range, so a bad value never reaches a world.
+Every knob of the world and of the digital pheromone medium lives in one frozen dataclass,
+:class:`MinefieldConfig`. ``validate()`` checks each knob against its allowed range and raises
+``ValueError`` naming the knob and the range, so a bad value never reaches a world. The table of
+every knob with its default and range is in docs/environment.md, Knobs.
 
 The reward weights ``sigma``, ``lambda_`` and ``beta`` (eq. 12-14), the evaporation rate ``evaporation`` (rho),
 the Gaussian width ``c`` and the turn and stop penalties default to the best trial of a 60-trial Optuna

@@ -28,6 +28,8 @@ One step, for every world at once
 
 Array shapes: K = n_worlds, N = n_agents, T = n_targets, S = size, R = sense_range,
 P = S + 2R (the sonar grid is padded by R cells of wall on each side).
+
+The rules in full: docs/environment.md, Field and placement; Rules of a step; Sonar; Rewards.
 """
 
 from __future__ import annotations

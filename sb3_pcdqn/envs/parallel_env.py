@@ -33,7 +33,7 @@ Order of calls
     ``reset(seed=s)`` restarts the world from trial 0 keyed by ``s``.
 
 ``sb3_pcdqn.envs.minefield_v0`` wraps this class in PettingZoo's module style (``env``, ``raw_env``,
-``parallel_env``).
+``parallel_env``). The environment's rules: docs/environment.md.
 """
 
 from __future__ import annotations

@@ -16,6 +16,8 @@ are the nodes j with Euclidean distance d_ij <= sense_range and eps_j > eps_min 
 included). With D the Gaussian of eq. 8 on d / sense_range, rule ``"argmax"`` (eq. 7) takes the
 candidate with the largest D(d_ij) * eps_j, ties to the lowest (y, x); rule ``"proportional"`` draws j
 with probability D(d_ij) * eps_j / sum over candidates (eq. 6).
+
+The medium in full, and where it departs from the paper's text: docs/environment.md, Pheromone medium.
 """
 
 from __future__ import annotations

@@ -31,6 +31,8 @@ field, in either branch of eq. 11, since shaping leaves the optimal policy uncha
 is paid on every transition. Eq. 14 as written pays beta / max(1, d) on every step near an
 attractor, which can make staying near the medium worth more than arriving (see
 ``reports/paper/FINDINGS.md``); the potential form pays only for getting closer.
+
+The rules in full: docs/environment.md, Observation; Rewards; Pheromone medium.
 """
 
 from __future__ import annotations

@@ -1,1 +1,1 @@
-"""Experiments: grid files, the runner, reports and evaluation of saved models (SPEC section 6)."""
+"""Experiments: grid files, the runner, reports and evaluation of saved models (README, Command line)."""
