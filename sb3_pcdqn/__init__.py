@@ -8,11 +8,12 @@ The public names, all importable from here:
   world a VecEnv slot, one shared policy), :class:`MinefieldParallelEnv` and the PettingZoo-style
   module :mod:`minefield_v0` (``env()``, ``parallel_env()``), :class:`MinefieldConfig` (every knob),
   :class:`PheromoneField` and :func:`gaussian_d` (the medium, eq. 6-10);
-- evaluation counted in trials: :func:`run_trials` and :func:`outcome_rates`.
+- trials, the paper's unit: the :class:`TrialRecord` a VecEnv step reports when a trial ends,
+  :func:`finished_trials` (a step's records), :func:`outcome_rates` and greedy :func:`run_trials`.
 """
 
 from sb3_pcdqn.dqn import PCDQN, DuelingDQNPolicy, PrioritizedReplayBuffer
-from sb3_pcdqn.dqn.trials import DivergenceError
+from sb3_pcdqn.errors import DivergenceError
 from sb3_pcdqn.envs import (
     MinefieldConfig,
     MinefieldParallelEnv,
@@ -22,7 +23,8 @@ from sb3_pcdqn.envs import (
     make_minefield_vec_env,
     minefield_v0,
 )
-from sb3_pcdqn.evaluation import outcome_rates, run_trials
+from sb3_pcdqn.envs.records import TrialRecord, finished_trials, outcome_rates
+from sb3_pcdqn.rollouts import run_trials
 
 __version__ = "0.1.0"
 
@@ -35,7 +37,9 @@ __all__ = [
     "MinefieldVecEnv",
     "PheromoneField",
     "PrioritizedReplayBuffer",
+    "TrialRecord",
     "__version__",
+    "finished_trials",
     "gaussian_d",
     "make_minefield_vec_env",
     "minefield_v0",

@@ -9,7 +9,9 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from sb3_pcdqn.envs.core import OUTCOMES
+from sb3_pcdqn.envs.records import TrialRecord, finished_trials, outcome_rates
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+from sb3_pcdqn.errors import PCDQNError
 from sb3_pcdqn.grids import shipped
 
 
@@ -24,22 +26,15 @@ def run_random_demo(trials: int = 1000, n_worlds: int = 32, seed: int = 0, progr
     env = make_minefield_vec_env(n_worlds=n_worlds, seed=seed, **knobs)  # type: ignore[arg-type]
     env.reset()
     rng = np.random.default_rng(seed)
-    counts = dict.fromkeys(OUTCOMES, 0)
-    done_trials = 0
+    records: list[TrialRecord] = []
     bar = Progress(trials, "trial", desc="demo", enabled=progress)
-    while done_trials < trials:
+    while len(records) < trials:
         actions = rng.integers(0, env.config.n_actions, size=env.num_envs)
         _, _, _, infos = env.step(actions)
-        for w in range(env.n_worlds):
-            record = infos[w * env.n_agents].get("trial")
-            if record is not None and done_trials < trials:
-                for name in OUTCOMES:
-                    counts[name] += record[name]
-                done_trials += 1
-        bar.update(done_trials)
+        records.extend(finished_trials(infos)[: trials - len(records)])
+        bar.update(len(records))
     bar.close()
-    total = sum(counts.values())
-    return {name: counts[name] / total for name in OUTCOMES}
+    return outcome_rates(records)
 
 
 def _int_at_least(low: int, what: str) -> Callable[[str], int]:
@@ -166,7 +161,7 @@ def _training_options(args: argparse.Namespace) -> tuple[str, str | None]:
 
 def _config_path(text: str) -> str:
     """A config named on the command line: an existing file, or a shipped grid's name (see :mod:`.grids`)."""
-    from sb3_pcdqn.experiments.config import ConfigError
+    from sb3_pcdqn.errors import ConfigError
     from sb3_pcdqn.grids import resolve
 
     path = resolve(text)
@@ -178,9 +173,9 @@ def _config_path(text: str) -> str:
 _SHIPPED = ", ".join(shipped())  # the shipped grids' names, for help texts and messages
 
 
-def _fail(verb: str, message: object) -> int:
+def _fail(verb: str, message: object, status: int) -> int:
     print(f"sb3-pcdqn {verb}: error: {message}", file=sys.stderr)
-    return 2
+    return status
 
 
 def _os_error(err: OSError) -> str:
@@ -188,7 +183,7 @@ def _os_error(err: OSError) -> str:
     import os
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.runner import is_temporary
+    from sb3_pcdqn.experiments.files import is_temporary
 
     if err.filename is None:
         return str(err)
@@ -298,7 +293,7 @@ def _compare(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from sb3_pcdqn.experiments.compare import compare, load_cell, markdown
-    from sb3_pcdqn.experiments.runner import write_atomic
+    from sb3_pcdqn.experiments.files import write_atomic
 
     table = compare([(name, load_cell(name)) for name in args.cells])
     if args.out:
@@ -321,9 +316,6 @@ def _evaluate(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    from sb3_pcdqn.experiments.config import ConfigError
-    from sb3_pcdqn.experiments.grid import GridBusyError
-
     try:
         if args.verb == "demo":
             rates = run_random_demo(
@@ -345,12 +337,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.verb == "compare":
             return _compare(args)
         return _evaluate(args)
-    except (ConfigError, GridBusyError, ValueError) as err:
-        return _fail(args.verb, err)
-    except OSError as err:  # a missing file, a full disk, a read-only or forbidden folder
-        return _fail(args.verb, _os_error(err))
+    except PCDQNError as err:  # each kind with its status (sb3_pcdqn.errors)
+        return _fail(args.verb, err, err.exit_status)
+    except ValueError as err:  # bad input refused below the package's own checks: a usage error
+        return _fail(args.verb, err, 2)
+    except FileNotFoundError as err:  # an input that is not there: a usage error
+        return _fail(args.verb, _os_error(err), 2)
+    except OSError as err:  # a full disk, a read-only or forbidden folder
+        return _fail(args.verb, _os_error(err), 1)
     except MemoryError:
-        return _fail(args.verb, "out of memory; lower algo.buffer_size, train.n_worlds or the network's size")
+        return _fail(args.verb, "out of memory; lower algo.buffer_size, train.n_worlds or the network's size", 1)
     except KeyboardInterrupt:
         print(f"sb3-pcdqn {args.verb}: interrupted", file=sys.stderr)
         return 130

@@ -3,7 +3,7 @@
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, SumTree
 from sb3_pcdqn.dqn.pcdqn import PCDQN
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
-from sb3_pcdqn.dqn.trials import TrialBudgetMixin, TrialDQN, TrialQRDQN
+from sb3_pcdqn.dqn.trials import TrialBudgetMixin
 
 __all__ = [
     "PCDQN",
@@ -11,6 +11,4 @@ __all__ = [
     "PrioritizedReplayBuffer",
     "SumTree",
     "TrialBudgetMixin",
-    "TrialDQN",
-    "TrialQRDQN",
 ]

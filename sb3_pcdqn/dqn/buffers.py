@@ -23,6 +23,9 @@ gamma^k. The learner's target is ``R + discount * (1 - done) * Q(next)``.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -30,6 +33,20 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
+
+
+@contextmanager
+def sb3_n_step_warning_ignored() -> Iterator[None]:
+    """Silence SB3's "``n_steps=N`` is ignored" warning while an algorithm sets up this buffer.
+
+    ``OffPolicyAlgorithm._setup_model`` warns whenever ``n_steps > 1`` comes with a replay buffer class of
+    the user's, since it then sets up no n-step returns itself. :class:`PrioritizedReplayBuffer` folds
+    them from its own ``n_steps`` and ``gamma`` kwargs, which the algorithms of this package pass it, so
+    the warning would be false; every other warning passes.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored", category=UserWarning)
+        yield
 
 
 class PrioritizedReplayBufferSamples(NamedTuple):

@@ -24,6 +24,7 @@ well as timesteps; schedules (exploration, learning rate, beta) then run on the 
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Any, ClassVar
 
@@ -35,9 +36,10 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from torch.nn import functional as F
 
-from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
+from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, sb3_n_step_warning_ignored
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
-from sb3_pcdqn.dqn.trials import Q_LIMIT, DivergenceError, TrialBudgetMixin
+from sb3_pcdqn.dqn.trials import Q_LIMIT, TrialBudgetMixin
+from sb3_pcdqn.errors import DivergenceError
 
 
 class PCDQN(TrialBudgetMixin, DQN):
@@ -160,16 +162,14 @@ class PCDQN(TrialBudgetMixin, DQN):
             raise ValueError(f"dueling=True needs a DuelingDQNPolicy, got policy {self.policy_class!r}")
         if self.replay_buffer_class is None:
             self.replay_buffer_class = PrioritizedReplayBuffer
-        if issubclass(self.replay_buffer_class, PrioritizedReplayBuffer):
+        folds_n_steps = issubclass(self.replay_buffer_class, PrioritizedReplayBuffer)
+        if folds_n_steps:
             self.replay_buffer_kwargs = {
                 "prioritized": self.prioritized, "alpha": self.alpha, "prio_eps": self.prio_eps,
                 "n_steps": self.n_steps, "gamma": self.gamma, **self.replay_buffer_kwargs,
             }
-        n_steps, self.n_steps = self.n_steps, 1  # the buffer folds n-step returns; keep SB3's own out
-        try:
+        with sb3_n_step_warning_ignored() if folds_n_steps else contextlib.nullcontext():
             super()._setup_model()
-        finally:
-            self.n_steps = n_steps
         if isinstance(self.replay_buffer, PrioritizedReplayBuffer):
             self.replay_buffer.seed(self.seed)
         self._explore_rng = np.random.default_rng(self.seed)

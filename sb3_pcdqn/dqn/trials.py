@@ -1,29 +1,28 @@
 """Trial budgets for SB3 off-policy learners: ``learn(total_trials=N)``.
 
 The paper counts *trials* (world-episodes), not timesteps. :class:`TrialBudgetMixin` counts the
-``infos[i]["trial"]`` records a :class:`~sb3_pcdqn.envs.vec_env.MinefieldVecEnv` emits (one per
+:class:`~sb3_pcdqn.envs.records.TrialRecord` s a :class:`~sb3_pcdqn.envs.vec_env.MinefieldVecEnv` emits (one per
 finished trial), stops ``learn`` once the budget is reached, and runs the progress-driven schedules
 (exploration, learning rate, PER's beta) on the share of trials done, so that they behave as with a
 timestep budget. The progress display (:class:`LearnProgress`) then counts trials.
 
-Mixed into :class:`~sb3_pcdqn.dqn.pcdqn.PCDQN` and into the external baselines :class:`TrialDQN`
-(SB3's ``DQN``) and :class:`TrialQRDQN` (sb3-contrib's ``QRDQN``). The baselines also get
-:class:`FlatReplayMixin`, a replay buffer that never stores padding rows (as PCDQN's never does);
-their algorithms are otherwise unchanged.
+Mixed into :class:`~sb3_pcdqn.dqn.pcdqn.PCDQN` and into the external baselines of
+:mod:`sb3_pcdqn.baselines` (SB3's ``DQN``, sb3-contrib's ``QRDQN``). Trials are read from a step's
+infos with :func:`~sb3_pcdqn.envs.records.finished_trials`.
 """
 
 from __future__ import annotations
 
 import sys
-import warnings
 from collections import deque
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
-from sb3_contrib import QRDQN
-from stable_baselines3 import DQN
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
+
+from sb3_pcdqn.envs.records import TrialRecord, finished_trials
+from sb3_pcdqn.errors import DivergenceError
 
 _NO_LIMIT = sys.maxsize // 4
 SelfTrialBudget = TypeVar("SelfTrialBudget", bound="TrialBudgetMixin")
@@ -32,10 +31,6 @@ SelfTrialBudget = TypeVar("SelfTrialBudget", bound="TrialBudgetMixin")
 #: No reward of the minefield is more than a few units a step, so Q-values (at most that over 1 - gamma,
 #: or times max_steps) and TD losses stay far below this unless training has diverged.
 Q_LIMIT = 1e6
-
-
-class DivergenceError(ValueError):
-    """Training diverged: a non-finite or absurd loss, Q-values or network parameters; the message names the step."""
 
 
 class DivergenceGuard(BaseCallback):
@@ -86,17 +81,9 @@ class TrialBudgetMixin:
     ep_success_buffer: Any
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
-        """SB3's episode statistics, plus the count of finished trials (``infos[i]["trial"]``)."""
-        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
-        for idx, info in enumerate(infos):
-            if not info:
-                continue
-            if "episode" in info:
-                self.ep_info_buffer.extend([info["episode"]])
-            if "is_success" in info and (dones is None or dones[idx]):
-                self.ep_success_buffer.append(info["is_success"])
-            if "trial" in info:
-                self.trials_done += 1
+        """SB3's episode statistics, plus the count of finished trials."""
+        super()._update_info_buffer(infos, dones)  # type: ignore[misc]
+        self.trials_done += len(finished_trials(infos))
 
     def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
         remaining = 1.0 - float(num_timesteps) / float(total_timesteps)
@@ -147,51 +134,6 @@ class TrialBudgetMixin:
         )
 
 
-class FlatReplayMixin:
-    """The baselines' default replay buffer: padding rows are never stored (put it before the SB3 class).
-
-    SB3's own ``ReplayBuffer`` stores one row per VecEnv slot and step, so on the minefield VecEnv it
-    would hold the padding rows of agents that have left the field (zero observations, ignored actions)
-    and sample them. Without a ``replay_buffer_class`` of the user's, this mixin gives the algorithm
-    :class:`~sb3_pcdqn.dqn.buffers.PrioritizedReplayBuffer` in uniform mode: every real transition
-    stored once, flat, ``buffer_size`` of them, sampled uniformly with replacement (as SB3's buffer
-    samples), n-step returns folded as SB3's ``NStepReplayBuffer`` folds them, and its sampler seeded
-    with the model's seed. The batches have SB3's fields (``discounts`` included), so the algorithm's
-    ``train`` is unchanged; PCDQN's buffer with every flag off is the same storage.
-    """
-
-    replay_buffer_class: Any
-    replay_buffer_kwargs: dict[str, Any]
-    replay_buffer: Any
-    n_steps: int
-    gamma: float
-    seed: int | None
-
-    def _setup_model(self) -> None:
-        if self.replay_buffer_class is not None:  # the user's buffer: SB3's behaviour, padding included
-            super()._setup_model()  # type: ignore[misc]
-            return
-        from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
-
-        self.replay_buffer_class = PrioritizedReplayBuffer
-        self.replay_buffer_kwargs = {"prioritized": False, "n_steps": self.n_steps, "gamma": self.gamma,
-                                     **self.replay_buffer_kwargs}
-        with warnings.catch_warnings():  # SB3 warns that its own n-step set-up is skipped: the buffer folds them
-            warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored", category=UserWarning)
-            super()._setup_model()  # type: ignore[misc]
-        self.replay_buffer.seed(self.seed)
-
-
-class TrialDQN(TrialBudgetMixin, FlatReplayMixin, DQN):
-    """SB3's ``DQN`` with ``learn(total_trials=...)`` and a replay buffer without padding rows
-    (:class:`FlatReplayMixin`); the algorithm itself is SB3's, unchanged."""
-
-
-class TrialQRDQN(TrialBudgetMixin, FlatReplayMixin, QRDQN):
-    """sb3-contrib's ``QRDQN`` with ``learn(total_trials=...)`` and a replay buffer without padding rows
-    (:class:`FlatReplayMixin`); the algorithm itself is unchanged."""
-
-
 class _StopAfterTrials(BaseCallback):
     """Stops ``learn`` once the model has counted its trial budget."""
 
@@ -232,15 +174,11 @@ class LearnProgress(BaseCallback):
         self.progress = Progress(total, unit, desc=self.desc or type(model).__name__, initial=initial)
 
     def _on_step(self) -> bool:
-        finished = 0
-        for info in self.locals["infos"]:
-            record = info.get("trial") if info else None
-            if record is not None:
-                self._recent.append((record["arrived"], len(record["outcomes"])))
-                finished += 1
+        finished = finished_trials(self.locals["infos"])
         status = None
         if finished:
-            self._trials += finished
+            self._trials += len(finished)
+            self._recent.extend((record.arrived, record.n_agents) for record in finished)
             arrived, agents = (sum(column) for column in zip(*self._recent))
             status = f"success {arrived / agents:.1%} (last {len(self._recent)} trials)"
         self.progress.update(self._trials if self._by_trials else self.model.num_timesteps, status)
@@ -248,3 +186,15 @@ class LearnProgress(BaseCallback):
 
     def _on_training_end(self) -> None:
         self.progress.close()
+
+
+class TrialRecorder(BaseCallback):
+    """Collects the :class:`~sb3_pcdqn.envs.records.TrialRecord` of every trial that ends, in finishing order."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.records: list[TrialRecord] = []
+
+    def _on_step(self) -> bool:
+        self.records.extend(finished_trials(self.locals["infos"]))
+        return True

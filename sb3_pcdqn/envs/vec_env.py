@@ -20,9 +20,8 @@ Slot life cycle
       observes the first state of the next trial.
 
 ``infos[w * n_agents]["trial"]`` on the step a trial of world w ends (once per trial, on the world's
-first slot) is the world-level record: ``index`` (trials finished before it, over all worlds, in
-order of world within a step), ``world``, ``world_trial``, ``steps``, ``outcomes`` (per agent),
-counts ``arrived``, ``hit_mine``, ``collision``, ``timeout`` and ``team_return``.
+first slot) is the world-level :class:`~sb3_pcdqn.envs.records.TrialRecord`; read them with
+:func:`~sb3_pcdqn.envs.records.finished_trials`.
 
 Episode statistics are built in: do not wrap this VecEnv in ``VecMonitor`` (it would count every
 padding pseudo-episode as an episode). ``env_is_wrapped(Monitor)`` answers True, as for an env whose
@@ -43,6 +42,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
 from sb3_pcdqn.envs.core import ARRIVED, OUTCOMES, TIMEOUT
+from sb3_pcdqn.envs.records import TrialRecord
 from sb3_pcdqn.envs.sim import MinefieldSim
 
 
@@ -158,18 +158,11 @@ class MinefieldVecEnv(VecEnv):
         rows = zip(worlds.tolist(), core.trial[worlds].tolist(), core.t[worlds].tolist(), codes.tolist(),
                    counts, self._team_return[worlds].tolist())
         for w, trial, steps, outcome, count, team_return in rows:
-            infos[w * self.n_agents]["trial"] = {
-                "index": self.trials_done,
-                "world": w,
-                "world_trial": trial,
-                "steps": steps,
-                "outcomes": tuple([OUTCOMES[c - 1] for c in outcome]),
-                "arrived": count[0],
-                "hit_mine": count[1],
-                "collision": count[2],
-                "timeout": count[3],
-                "team_return": team_return,
-            }
+            infos[w * self.n_agents]["trial"] = TrialRecord(
+                index=self.trials_done, world=w, world_trial=trial, steps=steps,
+                outcomes=tuple([OUTCOMES[c - 1] for c in outcome]), arrived=count[0], hit_mine=count[1],
+                collision=count[2], timeout=count[3], team_return=team_return,
+            )
             self.trials_done += 1
 
     def close(self) -> None:

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -49,15 +48,14 @@ from typing import Any
 import yaml
 
 from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds, short_repr
+from sb3_pcdqn.errors import ConfigError, one_line
+from sb3_pcdqn.experiments.checks import Check, integer, is_int
+from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
 
-LEARNERS = ("pcdqn", "sb3_dqn", "qrdqn")
 TOP_KEYS = ("name", "include", "env", "algo", "train", "variants", "grid")
 FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may hold
 VARIANT_KEYS = ("learner", "env", "algo")
 ENV_KNOBS = tuple(f.name for f in dataclasses.fields(MinefieldConfig))
-DEFAULT_NET_ARCH = [256]
-# upper bounds of sizes the learners allocate when they are built (larger values are typos)
-MAX_LAYERS, MAX_WIDTH = 64, 4096  # net_arch, dueling_net_arch
 MAX_SEED = 2**32 - 1  # numpy's and SB3's seeding take at most 32 bits
 MAX_NAME = 64  # characters of a grid or variant name
 MAX_RUN_ID = 200  # characters of a run id (a folder name; file systems allow 255 bytes)
@@ -67,114 +65,10 @@ MAX_VALUES = 100_000  # nodes of a document with its aliases expanded
 _NAME = re.compile(r"[A-Za-z0-9._-]+")
 
 
-class ConfigError(ValueError):
-    """A bad config: ``FILE:LINE: KEY: message`` (parts that are unknown are left out)."""
-
-    def __init__(self, message: str, source: str | None = None, key: str | None = None, line: int | None = None):
-        message = _one_line(message)
-        if source is not None and not source.isprintable():  # a file name with control characters
-            source = repr(source)
-        if source is not None and len(source) > 120:
-            source = f"{source[:60]}...{source[-57:]}"
-        self.source, self.key, self.line, self.reason = source, key, line, message
-        where = f"{source}:{line}" if source and line else (source or "")
-        parts = [p for p in (where, key) if p]
-        super().__init__(_one_line(": ".join([*parts, message])))
-
-
-def _one_line(text: str) -> str:
-    return " ".join(str(text).splitlines())
-
-
-# --------------------------------------------------------------------------- value checks
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _as_float(v: Any) -> float | None:
-    if isinstance(v, bool):
-        return None
-    try:
-        if isinstance(v, (int, float)):
-            return float(v)
-        if isinstance(v, str) and re.fullmatch(r"\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*", v):
-            return float(v)
-    except OverflowError:  # an int beyond every float
-        return None
-    return None
-
-
-def _int(low: int, high: float = math.inf, also: tuple[int, ...] = ()) -> tuple[Callable[[Any], Any], str]:
-    text = f"an integer >= {low}" if high == math.inf else f"an integer in {low}..{int(high)}"
-    if also:
-        text += " or " + " or ".join(map(str, also))
-
-    def check(v: Any) -> Any:
-        if _is_int(v) and (low <= v <= high or v in also):
-            return v
-        raise ValueError
-    return check, text
-
-
-def _real(low: float, high: float, open_low: bool = False) -> tuple[Callable[[Any], Any], str]:
-    lo = "(" if open_low else "["
-    hi = "inf)" if high == math.inf else f"{high:g}]"
-    text = f"a number in {lo}{low:g}, {hi}"
-
-    def check(v: Any) -> Any:
-        x = _as_float(v)
-        if x is not None and math.isfinite(x) and (x > low if open_low else x >= low) and x <= high:
-            return x
-        raise ValueError
-    return check, text
-
-
-def _bool() -> tuple[Callable[[Any], Any], str]:
-    def check(v: Any) -> Any:
-        if isinstance(v, bool):
-            return v
-        raise ValueError
-    return check, "true or false"
-
-
-def _layers() -> tuple[Callable[[Any], Any], str]:
-    def check(v: Any) -> Any:
-        if isinstance(v, list) and len(v) <= MAX_LAYERS and all(_is_int(u) and 1 <= u <= MAX_WIDTH for u in v):
-            return list(v)
-        raise ValueError
-    return check, f"a list of at most {MAX_LAYERS} layer widths, each in 1..{MAX_WIDTH}"
-
-
-_ALL = LEARNERS
-ALGO_SCHEMA: dict[str, tuple[tuple[Callable[[Any], Any], str], tuple[str, ...]]] = {
-    "learning_rate": (_real(0.0, math.inf, open_low=True), _ALL),
-    "buffer_size": (_int(1, 10**8), _ALL),
-    "learning_starts": (_int(0), _ALL),
-    "batch_size": (_int(1, 1 << 16), _ALL),
-    "tau": (_real(0.0, 1.0, open_low=True), _ALL),
-    "gamma": (_real(0.0, 1.0), _ALL),
-    "train_freq": (_int(1), _ALL),
-    "gradient_steps": (_int(1, also=(-1,)), _ALL),
-    "target_update_interval": (_int(1), _ALL),
-    "exploration_fraction": (_real(0.0, 1.0), _ALL),
-    "exploration_initial_eps": (_real(0.0, 1.0), _ALL),
-    "exploration_final_eps": (_real(0.0, 1.0), _ALL),
-    "max_grad_norm": (_real(0.0, math.inf, open_low=True), _ALL),
-    "net_arch": (_layers(), _ALL),
-    "n_steps": (_int(1, 1000), ("pcdqn", "sb3_dqn")),
-    "dueling": (_bool(), ("pcdqn",)),
-    "double_q": (_bool(), ("pcdqn",)),
-    "prioritized": (_bool(), ("pcdqn",)),
-    "alpha": (_real(0.0, math.inf), ("pcdqn",)),
-    "beta_0": (_real(0.0, 1.0), ("pcdqn",)),
-    "prio_eps": (_real(0.0, math.inf, open_low=True), ("pcdqn",)),
-    "dueling_net_arch": (_layers(), ("pcdqn",)),
-    "n_quantiles": (_int(1, 1000), ("qrdqn",)),
-}
-TRAIN_SCHEMA: dict[str, tuple[Callable[[Any], Any], str]] = {
-    "trials": _int(1),
-    "interval": _int(1),
-    "n_worlds": _int(1),
+TRAIN_SCHEMA: dict[str, Check] = {
+    "trials": integer(1),
+    "interval": integer(1),
+    "n_worlds": integer(1),
 }
 
 
@@ -301,7 +195,7 @@ class GridConfig:
             path = ("grid", "train.n_worlds") if "train.n_worlds" in cell else ("train", "n_worlds")
             raise self._error(f"run {_run_id(cell, seed)}: {err}", path) from None
         run_id = _run_id(cell, seed)
-        algo.setdefault("net_arch", list(DEFAULT_NET_ARCH))
+        algo.setdefault("net_arch", LEARNERS[variant.learner].network_kwargs({})["net_arch"])
         return RunConfig(self.name, run_id, dict(cell), int(seed), variant.learner, env, algo, TrainConfig(**train))
 
     def _origin(self, cell: dict[str, Any], knob: str | None) -> tuple[Any, ...]:
@@ -453,7 +347,7 @@ def read_yaml(path: str | Path) -> tuple[Any, dict[tuple[Any, ...], int]]:
     not a regular file, larger than 1 MiB, nested deeper than 32 levels or whose aliases expand to
     more than 100000 values is refused before it is loaded.
     """
-    source = _one_line(str(path))
+    source = one_line(str(path))
     try:
         file = Path(path)
         if not file.exists():
@@ -704,7 +598,7 @@ def _grid_section(value: Any, fail: Callable[..., ConfigError], variants: dict[s
                     raise fail(f"unknown variant {short_repr(v)}; defined: {', '.join(variants)}", *path, i)
         elif axis == "seed":
             for i, v in enumerate(values):
-                if not _is_int(v) or not 0 <= v <= MAX_SEED:
+                if not is_int(v) or not 0 <= v <= MAX_SEED:
                     raise fail(f"a seed is an integer in 0..{MAX_SEED} (2**32 - 1), got {short_repr(v)}", *path, i)
         else:
             section, dot, key = str(axis).partition(".")

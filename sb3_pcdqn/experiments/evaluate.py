@@ -90,7 +90,8 @@ from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.render import _AGENTS, render_world
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-from sb3_pcdqn.evaluation import outcome_rates, run_trials
+from sb3_pcdqn.envs.records import outcome_rates
+from sb3_pcdqn.rollouts import run_trials
 from sb3_pcdqn.experiments.config import (
     ALGO_SCHEMA,
     LEARNERS,
@@ -100,7 +101,8 @@ from sb3_pcdqn.experiments.config import (
     RunConfig,
     load_grid,
 )
-from sb3_pcdqn.experiments.runner import CONFIG_MEMBER, trials_csv, write_atomic
+from sb3_pcdqn.experiments.files import write_atomic
+from sb3_pcdqn.experiments.runner import CONFIG_MEMBER, trials_csv
 
 FALLBACK_CONFIG = "config.yaml"
 """The run folder's config, read when the zip has no ``CONFIG_MEMBER`` (``sb3_pcdqn.yaml``)."""

@@ -18,15 +18,11 @@ The folder lock is then held only while grid files and the report are written.
 from __future__ import annotations
 
 import errno
-import fcntl
 import json
 import multiprocessing
-import signal
 import sys
 import time
-from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from importlib.metadata import version
@@ -35,17 +31,16 @@ from typing import Any
 
 import yaml
 
-from sb3_pcdqn.experiments.config import ConfigError, GridConfig, RunConfig
-from sb3_pcdqn.experiments.runner import is_finished, remove_temporaries, run_one, write_atomic
+from sb3_pcdqn.errors import ConfigError, SurplusTrial
+from sb3_pcdqn.experiments.config import GridConfig, RunConfig
+from sb3_pcdqn.experiments.files import remove_temporaries, write_atomic
+from sb3_pcdqn.experiments.runner import is_finished, run_one
+from sb3_pcdqn.experiments.workers import brief_lock, die_with_parent, folder_lock
 from sb3_pcdqn.progress import Progress
 
 #: errors of a run that every other run would hit too (the output folder cannot take files): the grid
 #: stops at the first of them instead of failing run after run.
 OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG})
-
-
-class GridBusyError(RuntimeError):
-    """Another grid process holds the output folder."""
 
 
 @dataclass
@@ -56,35 +51,6 @@ class GridResult:
     done: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
     report: dict[str, Any] = field(default_factory=dict)
-
-
-@contextmanager
-def folder_lock(out_dir: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``out_dir/.lock`` (raise :class:`GridBusyError` if taken).
-
-    ``grid`` holds it while it works on a folder, ``tune`` while it works with the embedded storage.
-    """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / ".lock", "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise GridBusyError(f"another sb3-pcdqn process (grid or tune) is working on {out_dir}") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
-def die_with_parent() -> None:
-    """Worker initializer: ask Linux to SIGKILL this process when its parent dies."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        try:
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except OSError:  # pragma: no cover - no libc: workers may outlive a killed parent
-            pass
 
 
 @dataclass(frozen=True)
@@ -142,23 +108,11 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
     return result
 
 
-@contextmanager
-def brief_lock(out_dir: Path) -> Iterator[None]:
-    """Wait for the folder lock (shared grids hold it only to write grid files and the report)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / ".lock", "a+") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: bool,
                 command: list[str] | None, report: bool, training: _Training) -> GridResult:
     import optuna
 
-    from sb3_pcdqn.experiments.tune import SurplusTrial, storage_for
+    from sb3_pcdqn.experiments.storage import storage_for
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # a surplus trial is an expected FAIL, not news
     runs = grid.runs()

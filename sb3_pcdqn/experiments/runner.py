@@ -13,18 +13,13 @@ Every file is written to a temporary name and renamed into place, so a killed ru
 truncated file, and a folder without ``DONE`` is an unfinished run that a rerun starts again. A run
 that fails (an error, not a kill) removes its folder, so nothing half-written stays behind.
 
-Learners: ``pcdqn`` (:class:`~sb3_pcdqn.PCDQN`), and the external baselines ``sb3_dqn`` (SB3's
-``DQN``) and ``qrdqn`` (sb3-contrib's ``QRDQN``), both with trial budgets
-(:mod:`sb3_pcdqn.dqn.trials`). The baselines get PCDQN's default for every hyperparameter they
-share with it (so that a comparison changes the algorithm only) and the same ``net_arch``.
+The learner is the run's entry of the learner registry (:mod:`.learners`).
 """
 
 from __future__ import annotations
 
-import inspect
 import io
 import json
-import os
 import platform
 import socket
 import time
@@ -38,107 +33,35 @@ import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_pcdqn.dqn.pcdqn import PCDQN
-from sb3_pcdqn.dqn.trials import DivergenceError, LearnProgress, TrialDQN, TrialQRDQN
+from sb3_pcdqn.dqn.trials import LearnProgress, TrialRecorder
+from sb3_pcdqn.envs.records import TrialRecord, outcome_rates
 from sb3_pcdqn.envs.vec_env import MinefieldVecEnv, make_minefield_vec_env
-from sb3_pcdqn.evaluation import outcome_rates
+from sb3_pcdqn.errors import DivergenceError
 from sb3_pcdqn.experiments.config import RunConfig
+from sb3_pcdqn.experiments.files import is_temporary, write_atomic
+from sb3_pcdqn.experiments.learners import LEARNERS
 
 DONE = "DONE"
 TRIAL_COLUMNS = ("trial", "world", "steps", "arrived", "hit_mine", "collision", "timeout", "team_return")
 CONFIG_MEMBER = "sb3_pcdqn.yaml"
 
 
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data.encode("utf-8") if isinstance(data, str) else data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as err:
-        tmp.unlink(missing_ok=True)  # a failed write leaves nothing half-written behind
-        raise named_error(err, path) from None
-
-
-def named_error(err: BaseException, path: Path) -> BaseException:
-    """``err``, or for an OS error that names no file (a failed write), the same error naming ``path``."""
-    if isinstance(err, OSError) and err.filename is None and err.errno is not None:
-        return type(err)(err.errno, err.strerror, str(path))
-    return err
-
-
 def is_finished(run_dir: Path) -> bool:
     return (Path(run_dir) / DONE).is_file()
-
-
-def remove_temporaries(folder: Path) -> list[Path]:
-    """Delete the temporary files a killed writer left in ``folder`` (not below it); returns them.
-
-    They are the hidden ``.NAME.tmp-PID`` files of :func:`write_atomic` and ``.NAME.XXXX.tmp`` of the
-    report's writer. Call it only while holding the folder's lock, when no writer can be working.
-    """
-    folder = Path(folder)
-    if not folder.is_dir():
-        return []
-    stale = [p for p in folder.iterdir() if is_temporary(p) and p.is_file()]
-    for path in stale:
-        path.unlink(missing_ok=True)
-    return stale
-
-
-def is_temporary(path: Path) -> bool:
-    """A writer's temporary file: ``.NAME.tmp-PID`` (:func:`write_atomic`) or ``.NAME.XXXX.tmp`` (the report's)."""
-    return path.name.startswith(".") and (".tmp-" in path.name or path.name.endswith(".tmp"))
-
-
-class TrialRecorder(BaseCallback):
-    """Collects the ``infos[i]["trial"]`` records of every step, in finishing order."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.records: list[dict[str, Any]] = []
-
-    def _on_step(self) -> bool:
-        for info in self.locals["infos"]:
-            if info and "trial" in info:
-                self.records.append(info["trial"])
-        return True
-
-
-def _pcdqn_defaults() -> dict[str, Any]:
-    params = inspect.signature(PCDQN.__init__).parameters
-    return {k: p.default for k, p in params.items() if p.default is not inspect.Parameter.empty}
 
 
 def build_model(run: RunConfig, env: MinefieldVecEnv, device: str = "auto",
                 tensorboard_log: str | None = None) -> BaseAlgorithm:
     """The run's learner on ``env``, seeded with the run's seed, on ``device``, logging to ``tensorboard_log``."""
-    algo = dict(run.algo)
-    algo.update(device=device, tensorboard_log=tensorboard_log)
-    policy_kwargs: dict[str, Any] = {"net_arch": list(algo.pop("net_arch", [256]))}
-    if run.learner == "pcdqn":
-        if "dueling_net_arch" in algo:
-            policy_kwargs["dueling_net_arch"] = list(algo.pop("dueling_net_arch"))
-        return PCDQN("MlpPolicy", env, seed=run.seed, policy_kwargs=policy_kwargs, **algo)
-    cls: type[BaseAlgorithm] = TrialDQN if run.learner == "sb3_dqn" else TrialQRDQN
-    if run.learner == "qrdqn":
-        policy_kwargs["n_quantiles"] = int(algo.pop("n_quantiles", 50))
-    accepted = inspect.signature(cls.__init__).parameters
-    shared = {k: v for k, v in _pcdqn_defaults().items() if k in accepted and k not in ("policy", "env", "seed",
-              "policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs", "verbose", "device",
-              "tensorboard_log", "_init_setup_model")}
-    return cls("MlpPolicy", env, seed=run.seed, policy_kwargs=policy_kwargs, **{**shared, **algo})
+    return LEARNERS[run.learner].build(run.algo, env, run.seed, device=device, tensorboard_log=tensorboard_log)
 
 
-def trials_csv(records: list[dict[str, Any]]) -> str:
+def trials_csv(records: list[TrialRecord]) -> str:
     """The ``trials.csv`` text for trial records (fixed float format: same records, same bytes)."""
     lines = [",".join(TRIAL_COLUMNS)]
     for r in records:
-        lines.append(f"{r['index']},{r['world']},{r['steps']},{r['arrived']},{r['hit_mine']},{r['collision']},"
-                     f"{r['timeout']},{r['team_return']:.6f}")
+        lines.append(f"{r.index},{r.world},{r.steps},{r.arrived},{r.hit_mine},{r.collision},{r.timeout},"
+                     f"{r.team_return:.6f}")
     return "\n".join(lines) + "\n"
 
 
@@ -151,11 +74,11 @@ def save_model(model: BaseAlgorithm, run: RunConfig, path: Path) -> None:
     write_atomic(path, buffer.getvalue())
 
 
-def last_interval(records: list[dict[str, Any]], interval: int) -> dict[str, Any]:
+def last_interval(records: list[TrialRecord], interval: int) -> dict[str, Any]:
     """The outcome rates of the last ``interval`` trials of ``records`` (all of them if fewer), with their
     first and last trial numbers: ``{"first": i, "last": j, "rates": {outcome: share of agents}}``."""
     tail = records[-interval:]
-    return {"first": tail[0]["index"], "last": tail[-1]["index"], "rates": outcome_rates(tail)}
+    return {"first": tail[0].index, "last": tail[-1].index, "rates": outcome_rates(tail)}
 
 
 def run_one(run: RunConfig, run_dir: Path, progress: bool = False, device: str = "auto",

@@ -62,12 +62,12 @@ import optuna
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_pcdqn.dqn.trials import DivergenceError
 from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
+from sb3_pcdqn.envs.records import finished_trials
+from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, SurplusTrial, TuneError
 from sb3_pcdqn.experiments.config import (
     ALGO_SCHEMA,
     MAX_SEED,
-    ConfigError,
     GridConfig,
     RunConfig,
     _check_placement,
@@ -78,8 +78,10 @@ from sb3_pcdqn.experiments.config import (
     parse_grid,
     read_yaml,
 )
-from sb3_pcdqn.experiments.grid import brief_lock, folder_lock
-from sb3_pcdqn.experiments.runner import build_model, remove_temporaries, write_atomic
+from sb3_pcdqn.experiments.files import remove_temporaries, write_atomic
+from sb3_pcdqn.experiments.runner import build_model
+from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_for
+from sb3_pcdqn.experiments.workers import brief_lock, die_with_parent, folder_lock
 
 ALIASES = {"sigma": "env.sigma", "lambda": "env.lambda_", "beta": "env.beta", "rho": "env.evaporation",
            "c": "env.c"}
@@ -98,10 +100,6 @@ MAX_HEARTBEAT_S = 3600
 # eps_0 <= eps_max, ...): a search over several of them is checked at every corner of its box
 COUPLED_KNOBS = ("size", "n_agents", "n_targets", "n_mines", "min_start_distance", "eps_0", "eps_min", "eps_max")
 MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget) diverged trials
-
-
-class SurplusTrial(Exception):
-    """The study already has its trials: this one ends as FAIL without training."""
 
 
 @dataclass(frozen=True)
@@ -329,16 +327,15 @@ class _IntervalReporter(BaseCallback):
         self.pruned = False
 
     def _on_step(self) -> bool:
-        for info in self.locals["infos"]:
-            if info and "trial" in info:
-                self.arrived.append(info["trial"]["arrived"])
-                if len(self.arrived) % self.interval == 0:
-                    k = len(self.arrived) // self.interval
-                    window = self.arrived[-self.interval:]
-                    self.trial.report(sum(window) / (self.interval * self.n_agents), self.step0 + k - 1)
-                    if self.trial.should_prune():
-                        self.pruned = True
-                        return False
+        for record in finished_trials(self.locals["infos"]):
+            self.arrived.append(record.arrived)
+            if len(self.arrived) % self.interval == 0:
+                k = len(self.arrived) // self.interval
+                window = self.arrived[-self.interval:]
+                self.trial.report(sum(window) / (self.interval * self.n_agents), self.step0 + k - 1)
+                if self.trial.should_prune():
+                    self.pruned = True
+                    return False
         return True
 
 
@@ -381,45 +378,6 @@ def _refuse_surplus(trial: optuna.Trial, budget: int) -> None:
 
 
 # --------------------------------------------------------------------------- running a study
-def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
-    """An RDB storage with heartbeats; a killed worker's trial is failed and queued again."""
-    import time
-    import warnings
-
-    import sqlalchemy.exc
-
-    last: Exception | None = None
-    for attempt in range(5):  # workers starting together race to create the tables: try again
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                return optuna.storages.RDBStorage(
-                    url, heartbeat_interval=heartbeat_s, grace_period=3 * heartbeat_s,
-                    heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3),
-                )
-        except Exception as err:  # SQLAlchemy raises many kinds for a bad URL or an unreachable server
-            last = err
-            if not isinstance(err, sqlalchemy.exc.DBAPIError) or any(
-                    text in str(err) for text in ("authentication", "disk is full", "disk I/O", "readonly",
-                                                  "read-only")):
-                break  # a malformed URL, an unknown dialect, a bad password, a full disk: trying again will not help
-            time.sleep(0.5 * (attempt + 1))
-    shown = _hide_password(url)
-    reason = str(last).replace(url, shown)
-    raise ConfigError(f"cannot open storage {shown!r}: {type(last).__name__}: {reason}".splitlines()[0],
-                      key=None if url.startswith("sqlite:") else "--storage") from None  # a file: the path says it
-
-
-def _hide_password(url: str) -> str:
-    """The URL with its password masked, for messages."""
-    try:
-        import sqlalchemy
-
-        return str(sqlalchemy.engine.make_url(url).render_as_string(hide_password=True))
-    except Exception:  # not a URL SQLAlchemy can parse: nothing to hide
-        return url
-
-
 def _sampler(tune: TuneConfig, seed: int) -> optuna.samplers.BaseSampler:
     if tune.sampler == "random":
         return optuna.samplers.RandomSampler(seed=seed)
@@ -474,7 +432,7 @@ def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0,
         return _work(study, _objective(tune, budget), budget, progress)
     except sqlalchemy.exc.SQLAlchemyError as err:  # e.g. the disk under an embedded study.db is full
         reason = str(getattr(err, "orig", None) or err).splitlines()[0]
-        raise TuneError(f"storage {_hide_password(storage)}: {type(err).__name__}: {reason}") from None
+        raise TuneError(f"storage {hide_password(storage)}: {type(err).__name__}: {reason}") from None
 
 
 def _work(study: optuna.Study, objective: Any, budget: int, progress: bool = False) -> int:
@@ -552,28 +510,6 @@ def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, job
             return write_outputs(study, tune, out, url)
 
 
-def retry_orphans(study: optuna.Study) -> list[int]:
-    """Fail every RUNNING trial of ``study`` and queue it again (as a stale heartbeat would); their numbers.
-
-    Only for a study no live process works on (the embedded storage under the folder lock).
-    """
-    from optuna.storages._heartbeat import BaseHeartbeat
-
-    storage = study._storage  # Optuna's cache over the RDB storage; it hands out the RDB's retry callback
-    assert isinstance(storage, BaseHeartbeat)
-    callback = storage.get_heartbeat_stale_trial_callback()
-    failed = []
-    for trial in study.get_trials(deepcopy=True, states=(optuna.trial.TrialState.RUNNING,)):
-        try:
-            storage.set_trial_state_values(trial._trial_id, state=optuna.trial.TrialState.FAIL)
-        except optuna.exceptions.UpdateFinishedTrialError:
-            continue
-        failed.append(trial.number)
-        if callback is not None:
-            callback(study, storage.get_trial(trial._trial_id))
-    return failed
-
-
 def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, progress: bool = False) -> None:
     """``jobs`` worker processes (they die with this one); raise the first one's error, if any."""
     context = multiprocessing.get_context("spawn")
@@ -585,7 +521,7 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, pr
     for proc in procs:
         proc.join()
     if not errors.empty():
-        raise TuneError(errors.get())
+        raise TuneError(*errors.get())
     if any(proc.exitcode for proc in procs):
         codes = ", ".join(str(proc.exitcode) for proc in procs)
         raise TuneError(f"a tune worker process ended abnormally (exit codes {codes})")
@@ -593,18 +529,13 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, pr
 
 def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any, index: int,
                     progress: bool) -> None:
-    from sb3_pcdqn.experiments.grid import die_with_parent
-
     die_with_parent()
     try:
         worker(tune_path, url, name, budget, index, progress)
     except Exception as err:  # one line for the parent to raise; no traceback on the worker's stderr
-        errors.put(str(err).splitlines()[0] if str(err) else type(err).__name__)
+        status = err.exit_status if isinstance(err, PCDQNError) else 2 if isinstance(err, ValueError) else 1
+        errors.put((str(err).splitlines()[0] if str(err) else type(err).__name__, status))
         sys.exit(1)
-
-
-class TuneError(ValueError):
-    """A tune worker failed; the message is its error."""
 
 
 def write_outputs(study: optuna.Study, tune: TuneConfig, out: Path, url: str) -> dict[str, Any]:
@@ -642,7 +573,7 @@ def dashboard_hint(url: str) -> str:
     """How to browse the study in ``optuna-dashboard`` (and how to install it, where it is not installed)."""
     import importlib.util
 
-    command = f"optuna-dashboard {_hide_password(url)}"
+    command = f"optuna-dashboard {hide_password(url)}"
     if importlib.util.find_spec("optuna_dashboard") is None:
         command += ' (install it with: pip install "sb3-pcdqn[dashboard]")'
     return command

@@ -1,0 +1,70 @@
+"""The package's errors: one base class, each kind with the exit status the command line gives it.
+
+- :class:`ConfigError`, status 2: bad input (a config file, a command-line value, a saved model's
+  config): a usage error, as argparse's own status 2;
+- :class:`DivergenceError`, status 3: training diverged (a non-finite or absurd loss, Q-values or
+  network parameters);
+- :class:`GridBusyError`, status 4: another grid or tune process holds the output folder; try later;
+- :class:`TuneError`: a tune worker process failed, with the status of the worker's own error.
+
+Every other failure the command line reports as one line: a ``ValueError`` (bad input that a lower
+layer refused) with status 2, an operating-system error (a full disk, a read-only or forbidden folder)
+or ``MemoryError`` with status 1, an interrupt with 130. :class:`SurplusTrial` never reaches a user: it
+ends an Optuna trial that a worker started after the study's budget was full.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+
+class PCDQNError(Exception):
+    """Base class of the package's errors; :attr:`exit_status` is the command line's exit status for it."""
+
+    exit_status: ClassVar[int] = 1
+
+
+class ConfigError(PCDQNError, ValueError):
+    """A bad config: ``FILE:LINE: KEY: message`` (parts that are unknown are left out)."""
+
+    exit_status = 2
+
+    def __init__(self, message: str, source: str | None = None, key: str | None = None, line: int | None = None):
+        message = one_line(message)
+        if source is not None and not source.isprintable():  # a file name with control characters
+            source = repr(source)
+        if source is not None and len(source) > 120:
+            source = f"{source[:60]}...{source[-57:]}"
+        self.source, self.key, self.line, self.reason = source, key, line, message
+        where = f"{source}:{line}" if source and line else (source or "")
+        parts = [p for p in (where, key) if p]
+        super().__init__(one_line(": ".join([*parts, message])))
+
+
+class DivergenceError(PCDQNError, ValueError):
+    """Training diverged: a non-finite or absurd loss, Q-values or network parameters; the message names the step."""
+
+    exit_status = 3
+
+
+class GridBusyError(PCDQNError, RuntimeError):
+    """Another grid or tune process holds the output folder's lock."""
+
+    exit_status = 4
+
+
+class TuneError(PCDQNError):
+    """A tune worker failed; the message is its error's, :attr:`exit_status` its error's status."""
+
+    def __init__(self, message: str, exit_status: int = 1) -> None:
+        super().__init__(message)
+        self.exit_status = exit_status  # type: ignore[misc]
+
+
+class SurplusTrial(PCDQNError):
+    """Ends an Optuna trial that a worker started after the study's budget was full (an expected FAIL)."""
+
+
+def one_line(text: object) -> str:
+    """``text`` as one line (line breaks become spaces)."""
+    return " ".join(str(text).splitlines())

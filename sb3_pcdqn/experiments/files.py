@@ -1,0 +1,72 @@
+"""Writing output files so that a killed process leaves no truncated one.
+
+Every file the package writes (run folders, reports, tuning outputs, benchmark reports) goes through
+:func:`write_atomic`: the data is written to a hidden temporary file in the target's folder
+(``.NAME.tmp-PID-XXXXXXXX``), flushed to disk, given the usual mode (``0o666`` less the umask) and
+renamed onto the target, so a reader sees the old file or the new one, never half of one. A write that
+fails removes its temporary file and names the target in its error; a killed writer's temporary file
+is removed by the next process that holds the folder (:func:`remove_temporaries`).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def write_atomic(path: str | os.PathLike[str], data: str | bytes | Callable[[Path], object]) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
+
+    :param data: text (written as UTF-8), bytes, or a function that writes the file at the path it is
+        given (a pandas or matplotlib writer).
+    """
+    path = Path(path)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-{os.getpid()}-")
+    tmp = Path(name)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            if not callable(data):
+                f.write(data.encode("utf-8") if isinstance(data, str) else data)
+        if callable(data):
+            data(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException as err:
+        tmp.unlink(missing_ok=True)  # a failed write leaves nothing half-written behind
+        raise named_error(err, path) from None
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def named_error(err: BaseException, path: Path) -> BaseException:
+    """``err``, or for an OS error that names no file (a failed write), the same error naming ``path``."""
+    if isinstance(err, OSError) and err.filename is None and err.errno is not None:
+        return type(err)(err.errno, err.strerror, str(path))
+    return err
+
+
+def is_temporary(path: Path) -> bool:
+    """A writer's temporary file: ``.NAME.tmp-...`` (and ``.NAME.XXXX.tmp``, which earlier versions wrote)."""
+    return path.name.startswith(".") and (".tmp-" in path.name or path.name.endswith(".tmp"))
+
+
+def remove_temporaries(folder: Path) -> list[Path]:
+    """Delete the temporary files killed writers left in ``folder`` (not below it); returns them.
+
+    Call it only while holding the folder's lock, when no writer can be working.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    stale = [p for p in folder.iterdir() if is_temporary(p) and p.is_file()]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale

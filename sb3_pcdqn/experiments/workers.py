@@ -1,0 +1,59 @@
+"""What grid and tune processes share: the output folder's lock and the set-up of worker processes.
+
+One process at a time works on an output folder: it holds an exclusive ``flock`` on ``OUT/.lock``,
+which the system releases when the process dies, so a killed grid or tune never leaves the folder
+locked. Worker processes ask Linux to kill them when their parent dies, so a rerun never races a
+stray worker of a killed parent.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import signal
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from sb3_pcdqn.errors import GridBusyError
+
+
+@contextmanager
+def folder_lock(out_dir: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out_dir/.lock`` (raise :class:`~sb3_pcdqn.errors.GridBusyError` if taken).
+
+    ``grid`` holds it while it works on a folder, ``tune`` while it works with the embedded storage.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".lock", "a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise GridBusyError(f"another sb3-pcdqn process (grid or tune) is working on {out_dir}") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+@contextmanager
+def brief_lock(out_dir: Path) -> Iterator[None]:
+    """Wait for the folder lock (workers sharing a folder hold it only to write its shared files)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".lock", "a+") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def die_with_parent() -> None:
+    """Worker initializer: ask Linux to SIGKILL this process when its parent dies."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except OSError:  # pragma: no cover - no libc: workers may outlive a killed parent
+            pass
