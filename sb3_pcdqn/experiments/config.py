@@ -45,12 +45,11 @@ from itertools import product
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds, short_repr
-from sb3_pcdqn.errors import ConfigError, one_line
+from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.checks import Check, integer, is_int
 from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
 
 TOP_KEYS = ("name", "include", "env", "algo", "train", "variants", "grid")
 FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may hold
@@ -59,9 +58,6 @@ ENV_KNOBS = tuple(f.name for f in dataclasses.fields(MinefieldConfig))
 MAX_SEED = 2**32 - 1  # numpy's and SB3's seeding take at most 32 bits
 MAX_NAME = 64  # characters of a grid or variant name
 MAX_RUN_ID = 200  # characters of a run id (a folder name; file systems allow 255 bytes)
-MAX_FILE_BYTES = 1 << 20  # a config file larger than this is not one
-MAX_DEPTH = 32  # nesting levels of a config document
-MAX_VALUES = 100_000  # nodes of a document with its aliases expanded
 _NAME = re.compile(r"[A-Za-z0-9._-]+")
 
 
@@ -183,10 +179,10 @@ class GridConfig:
                 train[key] = value
         try:
             checked = MinefieldConfig.from_kwargs(**env)
-            _check_placement(checked)
+            check_placement(checked)
             env = checked.to_dict()
         except ValueError as err:
-            knob = _knob_of(err)
+            knob = knob_of(err)
             path = self._origin(cell, knob)
             raise self._error(f"run {_run_id(cell, seed)}: {err}", path) from None
         try:
@@ -212,13 +208,13 @@ class GridConfig:
         return ("grid", env_axes[0]) if env_axes else ("env",)
 
     def _error(self, message: str, path: tuple[Any, ...]) -> ConfigError:
-        return ConfigError(message, self.source, _dotted(path), _line(self.lines, path))
+        return ConfigError(message, self.source, dotted(path), line_of(self.lines, path))
 
 
 _RELATIONAL = ("n_targets", "min_start_distance", "eps_0", "eps_max")
 
 
-def _knob_of(err: Exception) -> str | None:
+def knob_of(err: Exception) -> str | None:
     """The knob a MinefieldConfig / MinefieldCore error is about (its messages start with it)."""
     match = re.match(r"(\w+)", str(err))
     return match.group(1) if match and match.group(1) in ENV_KNOBS else None
@@ -227,7 +223,7 @@ def _knob_of(err: Exception) -> str | None:
 _FEASIBLE: set[MinefieldConfig] = set()
 
 
-def _check_placement(config: MinefieldConfig) -> None:
+def check_placement(config: MinefieldConfig) -> None:
     """Raise the core's ValueError for a field too crowded to lay out (checked once per config)."""
     if config not in _FEASIBLE:
         from sb3_pcdqn.envs.core import MinefieldCore
@@ -243,140 +239,6 @@ def _run_id(cell: Mapping[str, Any], seed: int) -> str:
 
 def _slug(value: Any) -> str:
     return re.sub(r"[^A-Za-z0-9._=+-]", "_", str(value).lower() if isinstance(value, bool) else str(value))
-
-
-def _dotted(path: tuple[Any, ...]) -> str:
-    return ".".join(_key_text(p) for p in path)
-
-
-def _key_text(key: Any) -> str:
-    """A key as it appears in a key path: as written when it is a short plain name, else its short repr."""
-    if isinstance(key, str) and key and key.isprintable() and key == key.strip() and len(key) <= 60:
-        return key
-    return short_repr(key)
-
-
-def _line(lines: Mapping[tuple[Any, ...], int], path: tuple[Any, ...]) -> int | None:
-    while path:
-        if path in lines:
-            return lines[path]
-        path = path[:-1]
-    return None
-
-
-# --------------------------------------------------------------------------- reading YAML
-_INT_TAG, _MERGE_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:merge"
-_MAX_INT_DIGITS = 4000  # Python refuses to read longer integers (sys.int_info.default_max_str_digits)
-
-
-def _check_nesting(text: str, source: str) -> None:
-    """Refuse a document nested more than MAX_DEPTH levels deep, before PyYAML's recursive composer sees it."""
-    depth = 0
-    for event in yaml.parse(text, Loader=yaml.SafeLoader):
-        if isinstance(event, yaml.CollectionStartEvent):
-            depth += 1
-            if depth > MAX_DEPTH:
-                raise ConfigError(f"nested more than {MAX_DEPTH} levels deep", source, None,
-                                  event.start_mark.line + 1)
-        elif isinstance(event, yaml.CollectionEndEvent):
-            depth -= 1
-
-
-def _compose_lines(text: str, source: str) -> dict[tuple[Any, ...], int]:
-    """Map every key path of the document to its 1-based line; refuse duplicate and non-scalar keys,
-    integers too long to read, and documents whose aliases nest too deep or expand too far."""
-    root = yaml.compose(text, Loader=yaml.SafeLoader)
-    lines: dict[tuple[Any, ...], int] = {}
-    constructor = yaml.constructor.SafeConstructor()
-    visited = 0
-
-    def key_of(node: yaml.Node, path: tuple[Any, ...]) -> Any:
-        line = node.start_mark.line + 1
-        if not isinstance(node, yaml.ScalarNode):
-            raise ConfigError("a key must be a plain name, not a list or mapping", source, _dotted(path) or None, line)
-        check_scalar(node, path)
-        if node.tag == _MERGE_TAG:  # ``<<: *base`` merges a mapping in (YAML 1.1 merge key)
-            return "<<"
-        key = constructor.construct_object(node)
-        try:
-            hash(key)
-        except TypeError:  # pragma: no cover - scalars construct to hashable values
-            raise ConfigError("a key must be a plain name", source, _dotted(path) or None, line) from None
-        return key
-
-    def check_scalar(node: yaml.Node, path: tuple[Any, ...]) -> None:
-        if node.tag == _INT_TAG and len(node.value) > _MAX_INT_DIGITS:
-            raise ConfigError(f"an integer of {len(node.value)} digits is too long to read", source,
-                              _dotted(path) or None, node.start_mark.line + 1)
-
-    def walk(node: yaml.Node, path: tuple[Any, ...], depth: int) -> None:
-        nonlocal visited
-        visited += 1
-        if visited > MAX_VALUES:
-            raise ConfigError(f"the document expands to more than {MAX_VALUES} values (through its aliases)",
-                              source, _dotted(path) or None, node.start_mark.line + 1)
-        if depth > MAX_DEPTH:
-            raise ConfigError(f"nested more than {MAX_DEPTH} levels deep (through its aliases)", source,
-                              _dotted(path) or None, node.start_mark.line + 1)
-        lines[path] = node.start_mark.line + 1
-        if isinstance(node, yaml.MappingNode):
-            seen: set[Any] = set()
-            for key_node, value_node in node.value:
-                key = key_of(key_node, path)
-                if key in seen:
-                    raise ConfigError(f"duplicate key {short_repr(key)}", source, _dotted((*path, key)),
-                                      key_node.start_mark.line + 1)
-                seen.add(key)
-                walk(value_node, (*path, key), depth + 1)
-                lines[(*path, key)] = key_node.start_mark.line + 1
-        elif isinstance(node, yaml.SequenceNode):
-            for i, item in enumerate(node.value):
-                walk(item, (*path, i), depth + 1)
-        else:
-            check_scalar(node, path)
-
-    if root is not None:
-        walk(root, (), 0)
-    return lines
-
-
-def read_yaml(path: str | Path) -> tuple[Any, dict[tuple[Any, ...], int]]:
-    """Safe-load a YAML file and the line of every key; errors are :class:`ConfigError`.
-
-    Nothing is ever evaluated (tags such as ``!!python/object`` are refused), and a file that is
-    not a regular file, larger than 1 MiB, nested deeper than 32 levels or whose aliases expand to
-    more than 100000 values is refused before it is loaded.
-    """
-    source = one_line(str(path))
-    try:
-        file = Path(path)
-        if not file.exists():
-            raise ConfigError("no such file", source)
-        if not file.is_file():
-            raise ConfigError("not a regular file", source)
-        if file.stat().st_size > MAX_FILE_BYTES:
-            raise ConfigError(f"larger than {MAX_FILE_BYTES >> 20} MiB: not a config file", source)
-        text = file.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError, ValueError) as err:  # ValueError: a NUL character in the name
-        if isinstance(err, ConfigError):
-            raise
-        reason = err.strerror if isinstance(err, OSError) and err.strerror else err  # without the file name again
-        raise ConfigError(f"cannot read: {reason}", source) from None
-    try:
-        _check_nesting(text, source)
-        lines = _compose_lines(text, source)
-        data = yaml.safe_load(text)
-    except yaml.MarkedYAMLError as err:
-        mark = err.problem_mark or err.context_mark
-        what = " ".join(str(p) for p in (err.context, err.problem) if p)
-        raise ConfigError(f"malformed YAML: {what}", source, None, mark.line + 1 if mark else None) from None
-    except yaml.reader.ReaderError as err:
-        char = f"#x{err.character:04x}" if isinstance(err.character, int) else repr(err.character)
-        raise ConfigError(f"malformed YAML: unacceptable character {char} at position {err.position}: {err.reason}",
-                          source) from None
-    except yaml.YAMLError as err:  # pragma: no cover - PyYAML's errors are marked or reader errors
-        raise ConfigError(f"malformed YAML: {err}", source) from None
-    return data, lines
 
 
 def load_grid(path: str | Path, overrides: tuple[str | Path, ...] = ()) -> GridConfig:
@@ -401,7 +263,7 @@ def read_fragment(path: str | Path) -> dict[str, Any]:
     for key in data:
         if key not in FRAGMENT_KEYS:
             raise ConfigError(f"unknown key in a fragment; allowed: {', '.join(FRAGMENT_KEYS)}", source,
-                              _dotted((key,)), _line(lines, (key,)))
+                              dotted((key,)), line_of(lines, (key,)))
     parse_grid({k: data[k] for k in FRAGMENT_KEYS if k in data}, source=source, lines=lines)
     return {k: dict(data.get(k) or {}) for k in FRAGMENT_KEYS}
 
@@ -424,10 +286,10 @@ def merge_fragments(data: Any, lines: dict[tuple[Any, ...], int], source: str,
     data = dict(data)
     include = data.pop("include", [])
     includes = [include] if isinstance(include, str) else include
+    line = line_of(lines, ("include",))
     if not isinstance(includes, list) or not all(isinstance(i, str) for i in includes):
-        raise ConfigError("must be a file name or a list of file names", source, "include", _line(lines, ("include",)))
+        raise ConfigError("must be a file name or a list of file names", source, "include", line)
     base = Path(source).parent
-    line = _line(lines, ("include",))
     itself = False
     with contextlib.suppress(OSError, ValueError):  # a name that cannot be resolved fails when it is read
         itself = any((base / name).resolve() == Path(source).resolve() for name in includes)
@@ -456,7 +318,7 @@ def parse_grid(data: Any, source: str = "<config>", lines: dict[tuple[Any, ...],
     lines = lines or {}
 
     def fail(message: str, *path: Any) -> ConfigError:
-        return ConfigError(message, source, _dotted(path) or None, _line(lines, path))
+        return ConfigError(message, source, dotted(path) or None, line_of(lines, path))
 
     if data is None:
         raise fail("the file is empty; a grid needs at least a name or a grid section")
@@ -499,7 +361,7 @@ def _env_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, 
     try:
         MinefieldConfig.from_kwargs(**env)
     except ValueError as err:
-        knob = _knob_of(err)
+        knob = knob_of(err)
         raise fail(str(err), *path, *((knob,) if knob in env else ())) from None
     except TypeError as err:  # pragma: no cover - keys are checked above
         raise fail(str(err), *path) from None
@@ -513,7 +375,7 @@ def _check_env_value(key: Any, value: Any, fail: Callable[..., ConfigError], pat
         MinefieldConfig.from_kwargs(**{key: value})
     except ValueError as err:
         # a type or range error of this knob alone; limits that depend on other knobs wait for the run
-        if _knob_of(err) == key and "must be" in str(err) and key not in _RELATIONAL:
+        if knob_of(err) == key and "must be" in str(err) and key not in _RELATIONAL:
             raise fail(str(err), *path) from None
 
 

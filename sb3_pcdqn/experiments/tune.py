@@ -70,18 +70,16 @@ from sb3_pcdqn.experiments.config import (
     MAX_SEED,
     GridConfig,
     RunConfig,
-    _check_placement,
-    _dotted,
-    _knob_of,
-    _line,
+    check_placement,
+    knob_of,
     merge_fragments,
     parse_grid,
-    read_yaml,
 )
 from sb3_pcdqn.experiments.files import remove_temporaries, write_atomic
 from sb3_pcdqn.experiments.runner import build_model
 from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_for
 from sb3_pcdqn.experiments.workers import brief_lock, die_with_parent, folder_lock
+from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
 
 ALIASES = {"sigma": "env.sigma", "lambda": "env.lambda_", "beta": "env.beta", "rho": "env.evaporation",
            "c": "env.c"}
@@ -150,7 +148,7 @@ def load_tune(path: str | Path) -> TuneConfig:
     grid = parse_grid(data, source=source, lines=lines, default_name=Path(path).stem)
 
     def fail(message: str, *key: Any) -> ConfigError:
-        return ConfigError(message, source, _dotted(key) or None, _line(lines, key))
+        return ConfigError(message, source, dotted(key) or None, line_of(lines, key))
 
     extra = [axis for axis in grid.axes if axis not in ("seed", "variant")]
     if extra or len(grid.axes.get("variant", list(grid.variants)[:1])) != 1:
@@ -193,7 +191,7 @@ def _parse_search(search: Any, fail: Any, run: RunConfig) -> tuple[Param, ...]:
     params = []
     raw_names: dict[str, Any] = {}  # the resolved name -> the name the file gives
     for raw_name, spec in search.items():
-        name = str(ALIASES.get(raw_name, raw_name)) if isinstance(raw_name, str) else _dotted((raw_name,))
+        name = str(ALIASES.get(raw_name, raw_name)) if isinstance(raw_name, str) else dotted((raw_name,))
         section, dot, key = str(name).partition(".")
         if not dot or section not in ("env", "algo"):
             raise fail("a searched knob is env.KNOB, algo.KEY or one of sigma, lambda, beta, rho, c",
@@ -203,7 +201,7 @@ def _parse_search(search: Any, fail: Any, run: RunConfig) -> tuple[Param, ...]:
         if section == "algo" and (key not in ALGO_SCHEMA or run.learner not in ALGO_SCHEMA[key][1]):
             raise fail(f"not an algo key of learner {run.learner!r}", "search", raw_name)
         if name in raw_names:
-            raise fail(f"searched twice (also as {_dotted((raw_names[name],))})", "search", raw_name)
+            raise fail(f"searched twice (also as {dotted((raw_names[name],))})", "search", raw_name)
         raw_names[name] = raw_name
         if not isinstance(spec, dict):
             raise fail("must be {low, high[, log]} or {choices: [...]}", "search", raw_name)
@@ -275,7 +273,7 @@ def _check_corners(params: list[Param], run: RunConfig, fail: Any, raw_names: di
             _apply(run, values)
         except (ConfigError, ValueError) as err:
             reason = err.reason if isinstance(err, ConfigError) else str(err)
-            knob = _knob_of(err)
+            knob = knob_of(err)
             blamed = f"env.{knob}" if f"env.{knob}" in values else coupled[0].name
             shown = ", ".join(f"{name.partition('.')[2]}={short_repr(v)}" for name, v in values.items())
             raise fail(f"the searched values do not fit together at {shown}: {reason}", "search",
@@ -312,7 +310,7 @@ def _apply(run: RunConfig, values: dict[str, Any]) -> RunConfig:
             except ValueError:
                 raise ConfigError(f"must be {text}, got {short_repr(value)}", key=name) from None
     config = MinefieldConfig.from_kwargs(**env)
-    _check_placement(config)
+    check_placement(config)
     return replace(run, env=config.to_dict(), algo=algo)
 
 
