@@ -1,9 +1,22 @@
 """``python -m benchmarks NAME [options]``: run one benchmark; ``python -m benchmarks NAME --help`` lists its options.
 
-A benchmark is a module with ``add_arguments(parser)`` and ``run(args) -> dict``: ``run`` prints its
-table, and this dispatcher prints the returned dict (plus ``benchmark`` and ``machine``) as the last
-line of stdout. Register a new one with one line in :data:`BENCHMARKS`. ``python -m benchmarks all``
-(``benchmarks/report.py``, the same interface) runs every one of them and writes the report.
+A benchmark is a module with:
+
+- a docstring, whose first line is its ``--help`` description;
+- ``add_arguments(parser)``, its options;
+- ``run(args) -> dict``, which measures, prints its table and returns its JSON keys: this dispatcher
+  prints the returned dict (plus ``benchmark`` and ``machine``) as the last line of stdout;
+- ``DECLARATION``, a :class:`benchmarks._common.Declaration` of its place in the report of
+  ``python -m benchmarks all`` (``benchmarks/report.py``, which runs every registered benchmark in a
+  fresh process and writes ``reports/benchmarks.md``): ``order`` (benchmarks run and appear in
+  increasing order), ``quick_args`` (its options under ``all --quick``), ``title`` and ``section``
+  (the heading of its section and a function ``(result, results) -> lines`` rendering the section's
+  Markdown from its JSON; ``results`` holds every finished benchmark's JSON by name), ``targets``
+  (:class:`benchmarks._common.Target` rows of the headline table, each a key of its JSON with a bound
+  and a note for a miss) and ``headline`` (an optional line under that table).
+
+The module is imported for its declaration alone by ``all``, so heavy imports (torch, SB3, the
+package itself) go inside its functions. Register a new benchmark with one line in :data:`BENCHMARKS`.
 """
 
 from __future__ import annotations

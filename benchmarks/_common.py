@@ -1,4 +1,5 @@
-"""Helpers every benchmark shares: timing, the human-readable table, the JSON line and machine info.
+"""Helpers every benchmark shares: timing, the human-readable table, the JSON line, machine info, and
+the declaration of its place in ``python -m benchmarks all``'s report (:class:`Declaration`).
 
 Output convention: a benchmark prints its table (and any notes) to stdout, and the last line of
 stdout is exactly one JSON object, written by :func:`emit_json`.
@@ -15,7 +16,8 @@ import statistics
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 
@@ -164,3 +166,81 @@ def machine_info() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "threads": {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
     }
+
+
+# ------------------------------------------------------------------------------------ declarations
+Result = dict[str, Any]  # a benchmark's JSON, as ``run`` returns it
+
+
+def _applies(result: Result) -> str | None:
+    return None
+
+
+def _no_explanation(result: Result) -> str:
+    return ""
+
+
+@dataclass(frozen=True)
+class Target:
+    """A headline figure of a benchmark and its target: ``key`` of the benchmark's JSON against ``bound``.
+
+    :param figure: what the figure is, for the report's headline table.
+    :param key: the figure's key in the benchmark's JSON.
+    :param op: ``">="`` (the figure must reach ``bound``) or ``"<="`` (it must not exceed it).
+    :param fmt: ``str.format`` pattern of the figure and of the bound.
+    :param applies: why the target does not apply to a result (e.g. measured at another size), or None.
+    :param explain: for a missed target, a sentence or two on the figures behind it ("" for none).
+    :param load_note: whether the note on a miss adds the load average when the run began.
+    """
+
+    figure: str
+    key: str
+    op: Literal[">=", "<="]
+    bound: float
+    fmt: str
+    applies: Callable[[Result], str | None] = _applies
+    explain: Callable[[Result], str] = _no_explanation
+    load_note: bool = True
+
+    def value(self, result: Result) -> str:
+        """The figure of ``result``, formatted."""
+        return self.fmt.format(result[self.key])
+
+    def target(self) -> str:
+        """The target in words: ``at least BOUND`` or ``at most BOUND``."""
+        return f"{'at least' if self.op == '>=' else 'at most'} {self.fmt.format(self.bound)}"
+
+    def met(self, result: Result) -> bool:
+        """Whether the figure of ``result`` meets the target."""
+        value = float(result[self.key])
+        return value >= self.bound if self.op == ">=" else value <= self.bound
+
+
+#: renders a benchmark's report section: (its result, every finished benchmark's result by name) -> lines
+SectionRenderer = Callable[[Result, Mapping[str, Result]], list[str]]
+
+
+def _no_headline(result: Result) -> str | None:
+    return None
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """What ``python -m benchmarks all`` needs to know of a benchmark: a module's ``DECLARATION``.
+
+    :param order: where it runs and appears in the report: benchmarks run in increasing ``order``
+        (equal ones in the order of ``BENCHMARKS``).
+    :param quick_args: its options under ``all --quick``: tiny timings and budgets, seconds in all.
+    :param title: the heading of its report section.
+    :param section: renders the section's Markdown lines from its result (and, for a section that
+        draws on another benchmark, every finished benchmark's result by name).
+    :param targets: its headline figures with a target, rows of the report's headline table in order.
+    :param headline: a line under the headline table for a figure without a target, or None.
+    """
+
+    order: int
+    quick_args: tuple[str, ...]
+    title: str
+    section: SectionRenderer
+    targets: tuple[Target, ...] = ()
+    headline: Callable[[Result], str | None] = _no_headline

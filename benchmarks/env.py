@@ -16,17 +16,17 @@ Cases (same 16x16 task, 4 agents, 15 mines):
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.metadata import version
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import supersuit as ss
-from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv
 
-import sb3_pcdqn
-from benchmarks._common import add_timing_arguments, measure, print_table
+from benchmarks._common import Declaration, Target, add_timing_arguments, markdown_table, measure, print_table
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecEnv
 
 TASK: dict[str, Any] = {"n_agents": 4, "size": 16, "n_mines": 15}
 SUPERSUIT_COPIES = 16  # its rate is flat in copies (a Python loop over them); 16 keeps setup short
@@ -46,6 +46,10 @@ class Case:
 
     def make(self) -> VecEnv:
         """Build and reset the VecEnv of this case (seed 0; world / copy i keyed apart)."""
+        import supersuit as ss
+
+        import sb3_pcdqn
+
         knobs = {**TASK, "pheromone": self.pheromone, "deposit": self.deposit}
         if self.path == "ours":
             env = sb3_pcdqn.make_minefield_vec_env(n_worlds=self.worlds, seed=0, **knobs)
@@ -72,8 +76,13 @@ class RandomDriver:
     """
 
     def __init__(self, env: VecEnv) -> None:
+        from gymnasium import spaces
+
+        import sb3_pcdqn
+
         assert isinstance(env.action_space, spaces.Discrete)
         self.env = env
+        self.counts_active = isinstance(env, sb3_pcdqn.MinefieldVecEnv)  # only ours has a padding mask
         rng = np.random.default_rng(ACTION_SEED)
         self.actions = rng.integers(0, env.action_space.n, size=(ACTION_ROWS, env.num_envs), dtype=np.int64)
         self.row = 0
@@ -82,8 +91,8 @@ class RandomDriver:
 
     def __call__(self) -> int:
         env = self.env
-        if isinstance(env, sb3_pcdqn.MinefieldVecEnv):
-            self.active += env.num_envs - int(np.count_nonzero(env.padding_mask))
+        if self.counts_active:
+            self.active += env.num_envs - int(np.count_nonzero(env.padding_mask))  # type: ignore[attr-defined]
         env.step(self.actions[self.row])
         self.row = (self.row + 1) % ACTION_ROWS
         self.slots += env.num_envs
@@ -92,7 +101,7 @@ class RandomDriver:
     @property
     def active_share(self) -> float | None:
         """Share of the slot steps so far (warm-up included) whose agent was on the field; None if uncounted."""
-        return self.active / self.slots if isinstance(self.env, sb3_pcdqn.MinefieldVecEnv) else None
+        return self.active / self.slots if self.counts_active else None
 
 
 HEADLINE = Case("ours", 256)
@@ -152,3 +161,63 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "versions": {dist: version(dist) for dist in DISTRIBUTIONS},
         "cases": list(rows.values()),
     }
+
+
+# ------------------------------------------------------------------------------------------ report
+def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[str]:
+    """The report's section: the headline sentence and every case's row."""
+    return [
+        f"Headline: **{r['agent_steps_per_s']:,.0f} agent-steps/s** at {r['n_worlds']} worlds x {r['n_agents']} agents"
+        f" (pheromone on, arrival deposit; active agents {r['active_agent_steps_per_s']:,.0f}/s), "
+        f"**{r['vs_supersuit']:.1f}x** the SuperSuit path ({r['supersuit_copies']} one-world copies,"
+        f" {r['supersuit_agent_steps_per_s']:,.0f} agent-steps/s). Median of {r['repeats']} x {r['seconds']:g} s,"
+        " random actions, one process.",
+        "",
+        markdown_table(
+            r["cases"],
+            (
+                "path",
+                "worlds",
+                "agents",
+                "slots",
+                "pheromone",
+                "deposit",
+                "agent_steps_per_s",
+                "active_agent_steps_per_s",
+                "active_share",
+            ),
+        ),
+    ]
+
+
+DECLARATION = Declaration(
+    order=10,
+    quick_args=("--seconds", "0.05", "--repeats", "1"),
+    title="Environment throughput against SuperSuit",
+    section=section,
+    targets=(
+        Target(
+            "agent-steps/s, 256 worlds x 4 agents, pheromone on",
+            "agent_steps_per_s",
+            ">=",
+            1e6,
+            "{:,.0f}",
+            explain=lambda r: (
+                "Absolute rates follow the machine's speed and load; they move by about 10% between runs on a"
+                " shared machine, the ratio to SuperSuit much less."
+            ),
+        ),
+        Target(
+            "agent-steps/s against the SuperSuit path",
+            "vs_supersuit",
+            ">=",
+            20.0,
+            "{:.1f}x",
+            explain=lambda r: (
+                f"Ours {r['agent_steps_per_s']:,.0f} against SuperSuit's "
+                f"{r['supersuit_agent_steps_per_s']:,.0f} agent-steps/s."
+            ),
+            load_note=False,
+        ),
+    ),
+)

@@ -33,13 +33,13 @@ import math
 import os
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from benchmarks._common import print_table
+from benchmarks._common import Declaration, markdown_table, print_table
 
 TASK: dict[str, Any] = {"n_agents": 4, "size": 16, "n_mines": 15}
 N_ACTIONS = 8
@@ -455,3 +455,62 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "fields": fields,
         "skipped": skipped,
     }
+
+
+# ------------------------------------------------------------------------------------------ report
+def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[str]:
+    """The report's section: the headline sentence, what raw bytes are, every buffer's row and ours by array."""
+    rows = [
+        {
+            "buffer": b["buffer"],
+            "capacity": b["capacity"],
+            "raw_mib": b["raw_bytes"] / MIB,
+            "nbytes_mib": None if b["nbytes"] is None else b["nbytes"] / MIB,
+            "rss_mib": None if b["rss_bytes"] is None else b["rss_bytes"] / MIB,
+            "nbytes_vs_raw": b["nbytes_vs_raw"],
+            "rss_vs_raw": b["rss_vs_raw"],
+        }
+        for b in r["buffers"]
+    ]
+    lines = []
+    if r["nbytes_vs_raw"] is not None:
+        rss = "" if r["rss_vs_raw"] is None else f", resident set growth **{r['rss_vs_raw']:.3f}x**"
+        lines += [
+            f"Headline: ours holds {r['capacity']:,} transitions in {r['nbytes'] / MIB:,.1f} MiB of arrays, "
+            f"**{r['nbytes_vs_raw']:.3f}x** the raw bytes ({r['raw_bytes'] / MIB:,.1f} MiB){rss}.",
+            "",
+        ]
+    obs = " x ".join(map(str, r["obs_shape"]))
+    lines += [
+        f"Raw bytes per transition: obs and next_obs as float32 (2 x {obs} x 4), the action in one "
+        f"byte, the reward as float32, one done byte: {r['raw_row_bytes']} bytes; prioritized buffers add a "
+        "float64 sum tree over exactly C leaves, (2C - 1) x 8 bytes. `nbytes` sums the numpy arrays reachable "
+        "from the buffer's attributes (cpprb's storage is not reachable from Python: resident set only); "
+        f"`rss` is resident set growth ({r['rss_method'] or 'unavailable'}, {r['isolation']}). MiB = 2^20 bytes.",
+        "",
+        markdown_table(rows),
+    ]
+    lines += ["", *(f"Skipped {s['buffer']}: {s['reason']}." for s in r["skipped"])] if r["skipped"] else []
+    if r["fields"]:
+        lines += ["", "Ours, array by array (arrays of at least 1 KiB):", "", markdown_table(r["fields"])]
+    return lines
+
+
+def headline(r: dict[str, Any]) -> str | None:
+    """The line under the report's headline table: ours against its raw bytes (a figure without a target)."""
+    if r.get("nbytes_vs_raw") is None:
+        return None
+    rss = "" if r["rss_vs_raw"] is None else f" ({r['rss_vs_raw']:.3f}x by resident set growth)"
+    return (
+        f"Replay memory (no target): ours at {r['capacity']:,} transitions is {r['nbytes_vs_raw']:.3f}x "
+        f"its raw bytes{rss}."
+    )
+
+
+DECLARATION = Declaration(
+    order=40,
+    quick_args=("--capacity", "20000", "--same-process"),
+    title="Replay memory against raw bytes",
+    section=section,
+    headline=headline,
+)

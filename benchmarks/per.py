@@ -18,12 +18,20 @@ The two are timed alternately (A B A B) in one process. Also timed, per capacity
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
-from benchmarks._common import add_timing_arguments, distribution_versions, measure_alternating, print_table
+from benchmarks._common import (
+    Declaration,
+    Target,
+    add_timing_arguments,
+    distribution_versions,
+    markdown_table,
+    measure_alternating,
+    print_table,
+)
 
 OBS_DIM, N_ACTIONS = 34, 8  # the 16x16 task's observation and action spaces
 ALPHA, BETA = 0.6, 0.4
@@ -52,6 +60,7 @@ def random_rows(rng: np.random.Generator, m: int) -> dict[str, np.ndarray]:
 def make_buffers(capacity: int) -> tuple[Any, Any]:
     """Both buffers at ``capacity``, filled to capacity with the same random rows (untimed)."""
     import cpprb
+    from gymnasium import spaces
 
     import sb3_pcdqn
 
@@ -237,3 +246,63 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "cases": cases,
         "add_cases": adds,
     }
+
+
+# ------------------------------------------------------------------------------------------ report
+def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[str]:
+    """The report's section: the headline sentence, the sample + update rows and the add rows."""
+    return [
+        f"Headline: **{r['ours_us']:.0f} us** against cpprb's **{r['cpprb_us']:.0f} us** for one "
+        f"`sample({r['batch_size']}, beta={r['beta']})` + `update_priorities` at {r['capacity']:,} rows: "
+        f"**{r['vs_cpprb']:.2f}x** cpprb's time. Median of {r['repeats']} x {r['seconds']:g} s, alternating, alpha "
+        f"{r['alpha']}.",
+        "",
+        markdown_table(r["cases"], ("capacity", "batch", "ours_us", "cpprb_us", "vs_cpprb")),
+        "",
+        "Adding 1,024 rows (one VecEnv step of 256 worlds x 4 agents) to the full buffer, microseconds "
+        "(`add`: the VecEnv-step path PCDQN calls; `add_transitions`: ready rows, like cpprb's `add`):",
+        "",
+        markdown_table(
+            r["add_cases"],
+            (
+                "capacity",
+                "rows",
+                "ours_add_us",
+                "ours_add_transitions_us",
+                "cpprb_add_us",
+                "add_vs_cpprb",
+                "add_transitions_vs_cpprb",
+            ),
+        ),
+    ]
+
+
+def _headline_case(result: dict[str, Any]) -> str | None:
+    """Why the target does not apply: the headline was measured at another capacity or batch size."""
+    case = (result["capacity"], result["batch_size"])
+    if case == (1_000_000, 256):
+        return None
+    return f"measured at {case[0]:,} x {case[1]}; the target is for 1,000,000 x 256"
+
+
+DECLARATION = Declaration(
+    order=20,
+    quick_args=("--capacity", "10000", "--seconds", "0.05", "--repeats", "1"),
+    title="Prioritized replay against cpprb",
+    section=section,
+    targets=(
+        Target(
+            "time of sample(256) + update_priorities against cpprb, 1,000,000 rows",
+            "vs_cpprb",
+            "<=",
+            1.0,
+            "{:.2f}x",
+            applies=_headline_case,
+            explain=lambda r: (
+                f"Ours takes {r['ours_us']:.0f} us, cpprb {r['cpprb_us']:.0f} us. Ours pays a fixed"
+                " cost per call (numpy calls per tree level, the running sum over the tree's top level, torch"
+                " wrapping) that cpprb's C++ does not."
+            ),
+        ),
+    ),
+)

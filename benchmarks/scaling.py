@@ -20,10 +20,18 @@ a small field lose more agents early, so more of their slots are padding).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from benchmarks._common import add_timing_arguments, distribution_versions, measure, print_table
+from benchmarks._common import (
+    Declaration,
+    add_timing_arguments,
+    distribution_versions,
+    markdown_table,
+    measure,
+    print_table,
+)
 
 SLOTS = 1024  # the agents axis' fixed number of slots (worlds x agents)
 DISTRIBUTIONS = ("sb3-pcdqn", "numpy", "gymnasium")
@@ -156,3 +164,67 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "versions": distribution_versions(*DISTRIBUTIONS),
         "cases": cases,
     }
+
+
+# ------------------------------------------------------------------------------------------ report
+SECTION_COLUMNS = (
+    "worlds",
+    "agents",
+    "slots",
+    "size",
+    "mines",
+    "max_steps",
+    "us_per_step",
+    "us_per_agent_step",
+    "us_per_active_agent_step",
+    "active_share",
+)
+
+
+def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[str]:
+    """The report's section: one table per axis, and the ``per`` benchmark's rows by capacity if it finished."""
+    titles = {
+        "worlds": "Worlds, 4 agents each (the paper task: 16x16, 15 mines, one-hot ids)",
+        "agents": f"Agents per world at {r['slots_agents_axis']:,} slots (16x16, 15 mines, scalar ids)",
+        "field": "Field size at 256 worlds x 4 agents (`grids/scale.yaml`'s mine density and trial length, scalar ids)",
+    }
+    ratios = r["agent_step_cost_ratios"]
+    lines = [
+        f"Environment cost in microseconds per vector step and per agent-step (median of {r['repeats']} x "
+        f"{r['seconds']:g} s, random actions, pheromone on). Cost per agent-step: 1 world / 256 worlds "
+        f"**{ratios['worlds_1_vs_256']:.1f}x**, 64 agents / 4 agents at equal slots "
+        f"**{ratios['agents_64_vs_4']:.2f}x**, 64x64 / 16x16 **{ratios['field_64_vs_16']:.2f}x**.",
+    ]
+    for axis, title in titles.items():
+        rows = [{c: case.get(c) for c in SECTION_COLUMNS} for case in r["cases"] if case["axis"] == axis]
+        lines += ["", f"{title}:", "", markdown_table(rows)]
+    per = results.get("per")
+    if per is not None:
+        smallest = {c["batch"]: c for c in per["cases"] if c["capacity"] == min(x["capacity"] for x in per["cases"])}
+        rows = [
+            {
+                "capacity": c["capacity"],
+                "batch": c["batch"],
+                "ours_us": c["ours_us"],
+                "cpprb_us": c["cpprb_us"],
+                "ours_vs_smallest": c["ours_us"] / smallest[c["batch"]]["ours_us"],
+                "cpprb_vs_smallest": c["cpprb_us"] / smallest[c["batch"]]["cpprb_us"],
+            }
+            for c in sorted(per["cases"], key=lambda c: (c["batch"], c["capacity"]))
+        ]
+        lines += [
+            "",
+            "Prioritized replay by capacity (the `per` rows above, by batch): microseconds per sample + update, "
+            "and each against the smallest capacity's time:",
+            "",
+            markdown_table(rows),
+        ]
+    return lines
+
+
+DECLARATION = Declaration(
+    order=50,
+    quick_args=("--seconds", "0.05", "--repeats", "1"),
+    title="Scaling: worlds, agents, field size, replay capacity",
+    section=section,
+)

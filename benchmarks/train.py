@@ -18,11 +18,11 @@ import argparse
 import functools
 import inspect
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from benchmarks._common import alternate, distribution_versions, print_table
+from benchmarks._common import Declaration, Target, alternate, distribution_versions, markdown_table, print_table
 
 TASK: dict[str, Any] = {"n_agents": 4, "size": 16, "n_mines": 15}
 NET_ARCH = [256]
@@ -208,3 +208,60 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "versions": distribution_versions(*DISTRIBUTIONS),
         "cases": cases,
     }
+
+
+# ------------------------------------------------------------------------------------------ report
+def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[str]:
+    """The report's section: the headline sentence, every case's row and the shared settings."""
+    columns = [
+        "worlds",
+        "agents",
+        "slots",
+        "timesteps",
+        "pcdqn_updates",
+        "sb3_dqn_updates",
+        "pcdqn_steps_per_s",
+        "sb3_dqn_steps_per_s",
+        "vs_sb3_dqn",
+    ]
+    if r["cases"] and "flags_off_vs_sb3_dqn" in r["cases"][0]:
+        columns += ["pcdqn_flags_off_steps_per_s", "flags_off_vs_sb3_dqn"]
+    settings = ", ".join(f"{k}={v}" for k, v in r["settings"].items())
+    return [
+        f"Headline: **{r['pcdqn_steps_per_s']:,.0f} timesteps/s**, **{r['vs_sb3_dqn']:.2f}x** SB3's DQN "
+        f"({r['sb3_dqn_steps_per_s']:,.0f}) at {r['n_worlds']} world x {r['n_agents']} agents; median of "
+        f"{r['repeats']} alternating `learn()` runs each, torch threads {r['torch_threads']}.",
+        "",
+        markdown_table(r["cases"], tuple(columns)),
+        "",
+        f"Both with net_arch {r['net_arch']} and PCDQN's defaults: {settings}.",
+    ]
+
+
+def _explain_ratio(result: dict[str, Any]) -> str:
+    """Where PCDQN's extra time goes, and the wider case's ratio."""
+    wide = [c for c in result.get("cases", []) if c.get("worlds") != result.get("n_worlds")]
+    wide_note = f" At {wide[0]['worlds']} worlds the ratio is {wide[0]['vs_sb3_dqn']:.2f}x." if wide else ""
+    return (
+        "PCDQN pays for its dueling head, the double-Q target's extra forward pass and the sum tree's"
+        " sampling and priority updates, which SB3's DQN does not; the ratio moves by a few hundredths"
+        " between runs." + wide_note
+    )
+
+
+DECLARATION = Declaration(
+    order=30,
+    quick_args=("--timesteps", "1100", "--wide-timesteps", "1100", "--repeats", "1"),  # past learning_starts (1000)
+    title="Training throughput against SB3's DQN",
+    section=section,
+    targets=(
+        Target(
+            "PCDQN timesteps/s against SB3's DQN, 1 world x 4 agents",
+            "vs_sb3_dqn",
+            ">=",
+            0.75,
+            "{:.2f}x",
+            explain=_explain_ratio,
+        ),
+    ),
+)

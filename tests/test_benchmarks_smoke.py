@@ -186,6 +186,85 @@ def test_all_quick_writes_the_report_and_its_json(tmp_path: Path) -> None:
     assert ("### Targets missed" in report) == bool(missed)
 
 
+def test_every_registered_benchmark_declares_itself_and_imports_light() -> None:
+    """``all`` runs the registry in the declared order; importing a module for its declaration loads no torch."""
+    code = (
+        "import importlib, json, sys\n"
+        "from benchmarks.__main__ import BENCHMARKS\n"
+        "from benchmarks._common import Declaration\n"
+        "declared = {n: importlib.import_module(m).DECLARATION for n, m in BENCHMARKS.items()}\n"
+        "assert all(isinstance(d, Declaration) for d in declared.values())\n"
+        "heavy = sorted(m for m in ('torch', 'stable_baselines3', 'supersuit', 'sb3_pcdqn') if m in sys.modules)\n"
+        "print(json.dumps({'heavy': heavy, 'order': {n: d.order for n, d in declared.items()}}))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    found = _last_json(proc)
+    assert found["heavy"] == []
+    assert sorted(found["order"], key=found["order"].get) == list(BENCHMARK_ORDER)
+
+    from benchmarks import report
+
+    declared = report.declarations()
+    assert list(declared) == list(BENCHMARK_ORDER)
+    assert [(name, t.key) for name, t in report.targets(declared)] == [
+        ("env", "agent_steps_per_s"),
+        ("env", "vs_supersuit"),
+        ("per", "vs_cpprb"),
+        ("train", "vs_sb3_dqn"),
+    ]
+
+
+def test_report_names_a_failed_benchmark_and_its_targets() -> None:
+    """A benchmark that did not finish: its targets are ``failed``, its section says so, the others render."""
+    from benchmarks import report
+
+    declared = report.declarations()
+    per = {"ours_us": 30.0, "cpprb_us": 20.0, "vs_cpprb": 1.5, "capacity": 1_000_000, "batch_size": 256}
+    per_cases = [{"capacity": 1_000_000, "batch": 256, "ours_us": 30.0, "cpprb_us": 20.0, "vs_cpprb": 1.5}]
+    outcomes = {
+        "env": report.Outcome("env", [], returncode=1, stderr_tail="RuntimeError: boom"),
+        "per": report.Outcome(
+            "per",
+            [],
+            result={
+                **per,
+                "alpha": 0.6,
+                "beta": 0.4,
+                "seconds": 1.0,
+                "repeats": 3,
+                "cases": per_cases,
+                "add_cases": [],
+            },
+        ),
+    }
+    verdicts = report.judge(outcomes, declared)
+    assert [(v["benchmark"], v["status"]) for v in verdicts] == [
+        ("env", "failed"),
+        ("env", "failed"),
+        ("per", "missed"),
+        ("train", "failed"),
+    ]
+    machine = {"processor": "x86_64", "cpu_count": 2, "platform": "Linux", "python": "3", "numpy": "2"}
+    meta = {
+        "command": "c",
+        "date": "d",
+        "commit": "e",
+        "wall_s": 1.0,
+        "quick": False,
+        "json": "r.json",
+        "readme_link": "README.md",
+        "machine": {**machine, "load_average": [2.0, 1.0, 0.5]},
+    }
+    text = report.render(outcomes, meta, verdicts, declared)
+    assert "- **env did not finish** (exit 1): RuntimeError: boom" in text
+    assert "## Environment throughput against SuperSuit" in text and "Did not finish: exit 1" in text
+    assert (
+        "**per: time of sample(256) + update_priorities against cpprb, 1,000,000 rows is 1.50x, target at most"
+        " 1.00x.** Ours takes 30 us, cpprb 20 us." in text
+    )
+    assert "Load average when the run began: 2.00." in text
+
+
 def test_unknown_benchmark_exits_2_naming_the_known_ones() -> None:
     proc = _benchmarks("no-such-benchmark")
     assert proc.returncode == 2
