@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import inspect
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -29,22 +28,6 @@ NET_ARCH = [256]
 SEED = 0
 FLAGS_ON: dict[str, Any] = {"dueling": True, "double_q": True, "prioritized": True}
 FLAGS_OFF: dict[str, Any] = {"dueling": False, "double_q": False, "prioritized": False}
-#: PCDQN.__init__ parameters that are plumbing, not training settings (everything else both take is passed)
-NOT_SETTINGS = frozenset(
-    {
-        "self",
-        "policy",
-        "env",
-        "replay_buffer_class",
-        "replay_buffer_kwargs",
-        "tensorboard_log",
-        "policy_kwargs",
-        "verbose",
-        "seed",
-        "device",
-        "_init_setup_model",
-    }
-)
 HEADLINE_WORLDS, WIDE_WORLDS = 1, 64
 DEFAULT_TIMESTEPS = 20_000
 WIDE_FACTOR = 5  # the K=64 row's default budget, in multiples of --timesteps
@@ -56,15 +39,9 @@ def shared_settings() -> dict[str, Any]:
     """PCDQN's default training settings that SB3's DQN also takes (name -> PCDQN's default)."""
     from stable_baselines3 import DQN
 
-    import sb3_pcdqn
+    from sb3_pcdqn.experiments.learners import shared_pcdqn_defaults
 
-    ours = inspect.signature(sb3_pcdqn.PCDQN.__init__).parameters
-    theirs = inspect.signature(DQN.__init__).parameters
-    return {
-        name: p.default
-        for name, p in ours.items()
-        if name in theirs and name not in NOT_SETTINGS and p.default is not inspect.Parameter.empty
-    }
+    return shared_pcdqn_defaults(DQN)
 
 
 @dataclass
@@ -98,21 +75,17 @@ def learners(settings: dict[str, Any], ablation: bool) -> list[Learner]:
     """PCDQN (flags on), SB3's DQN, and with ``ablation`` PCDQN with every flag off."""
     from stable_baselines3 import DQN
 
-    import sb3_pcdqn
+    from sb3_pcdqn.experiments.learners import LEARNERS
 
-    common: dict[str, Any] = {
-        "policy_kwargs": {"net_arch": list(NET_ARCH)},
-        "seed": SEED,
-        "device": "cpu",
-        "verbose": 0,
-        **settings,
-    }
-    out = [
-        Learner("pcdqn", lambda env: sb3_pcdqn.PCDQN("MlpPolicy", env, **FLAGS_ON, **common)),
-        Learner("sb3_dqn", lambda env: DQN("MlpPolicy", env, **common)),
-    ]
+    def pcdqn(flags: dict[str, Any]) -> Callable[[Any], Any]:  # the learner registry's pcdqn, as grids build it
+        algo = {**settings, **flags, "net_arch": list(NET_ARCH)}
+        return lambda env: LEARNERS["pcdqn"].build(algo, env, SEED, device="cpu")
+
+    common: dict[str, Any] = {"policy_kwargs": {"net_arch": list(NET_ARCH)}, "seed": SEED, "device": "cpu",
+                              "verbose": 0, **settings}
+    out = [Learner("pcdqn", pcdqn(FLAGS_ON)), Learner("sb3_dqn", lambda env: DQN("MlpPolicy", env, **common))]
     if ablation:
-        out.append(Learner("pcdqn_flags_off", lambda env: sb3_pcdqn.PCDQN("MlpPolicy", env, **FLAGS_OFF, **common)))
+        out.append(Learner("pcdqn_flags_off", pcdqn(FLAGS_OFF)))
     return out
 
 

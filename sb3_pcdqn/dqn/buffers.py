@@ -37,13 +37,9 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 @contextmanager
 def sb3_n_step_warning_ignored() -> Iterator[None]:
-    """Silence SB3's "``n_steps=N`` is ignored" warning while an algorithm sets up this buffer.
-
-    ``OffPolicyAlgorithm._setup_model`` warns whenever ``n_steps > 1`` comes with a replay buffer class of
-    the user's, since it then sets up no n-step returns itself. :class:`PrioritizedReplayBuffer` folds
-    them from its own ``n_steps`` and ``gamma`` kwargs, which the algorithms of this package pass it, so
-    the warning would be false; every other warning passes.
-    """
+    """Silence SB3's "``n_steps=N`` is ignored" warning, which ``OffPolicyAlgorithm._setup_model`` gives for
+    ``n_steps > 1`` with a replay buffer class of the user's: :class:`PrioritizedReplayBuffer` folds the
+    n-step returns itself (from the ``n_steps`` and ``gamma`` kwargs this package's algorithms pass it)."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"`n_steps=\d+` is ignored", category=UserWarning)
         yield

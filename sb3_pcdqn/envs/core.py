@@ -30,6 +30,9 @@ Array shapes: K = n_worlds, N = n_agents, T = n_targets, S = size, R = sense_ran
 P = S + 2R (the sonar grid is padded by R cells of wall on each side).
 
 The rules in full: docs/environment.md, Field and placement; Rules of a step; Sonar; Rewards.
+
+The module is longer than the others because it is one concern that reads best whole: the step's
+rules share the arrays above, and each rule's code sits beside the rule it implements.
 """
 
 from __future__ import annotations

@@ -57,7 +57,7 @@ DQN_KEYS: dict[str, Check] = {
 N_STEPS: dict[str, Check] = {"n_steps": integer(1, 1000)}
 
 # keys the builder sets itself: a grid file cannot set them, and PCDQN's defaults for them are not shared
-_BUILDER_KEYS = ("policy", "env", "seed", "policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
+_BUILDER_KEYS = ("self", "policy", "env", "seed", "policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
                  "verbose", "device", "tensorboard_log", "_init_setup_model")
 
 
@@ -173,9 +173,14 @@ def _copy(value: Any) -> Any:
     return list(value) if isinstance(value, list) else value
 
 
+def shared_pcdqn_defaults(cls: type[BaseAlgorithm]) -> dict[str, Any]:
+    """PCDQN's defaults of the hyperparameters ``cls`` also takes (not those the builder sets: policy,
+    env, seed, policy and buffer kwargs, device, logging)."""
+    return dict(_shared_pcdqn_defaults(cls))
+
+
 @cache
 def _shared_pcdqn_defaults(cls: type[BaseAlgorithm]) -> dict[str, Any]:
-    """PCDQN's defaults of the hyperparameters ``cls`` also takes (not those the builder sets)."""
     pcdqn = LEARNERS["pcdqn"].algorithm_class()
     accepted = inspect.signature(cls.__init__).parameters
     return {k: p.default for k, p in inspect.signature(pcdqn.__init__).parameters.items()
