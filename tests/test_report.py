@@ -14,15 +14,8 @@ import yaml
 from matplotlib.figure import Figure
 
 from sb3_pcdqn.experiments import report
-from sb3_pcdqn.experiments.report import (
-    has_finished_runs,
-    interval_table,
-    load_runs,
-    read_intervals,
-    summary_markdown,
-    summary_table,
-    write_report,
-)
+from sb3_pcdqn.experiments.intervals import interval_table, load_runs, read_intervals
+from sb3_pcdqn.experiments.report import has_finished_runs, summary_markdown, summary_table, write_report
 
 HEADER = "trial,world,steps,arrived,hit_mine,collision,timeout,team_return"
 
@@ -185,7 +178,7 @@ def test_two_reports_are_byte_identical_and_pngs_are_valid(grid: Path) -> None:
         assert paths[key].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         image = matplotlib.image.imread(paths[key])
         assert image.shape[0] > 200 and image.shape[1] > 200
-    assert not list(grid.glob(".*.tmp"))  # no temporary file left behind
+    assert not list(grid.glob(".*.tmp-*"))  # no temporary file left behind
 
 
 def test_interval_table_drops_a_partial_interval_and_shorter_runs(grid: Path) -> None:
@@ -231,7 +224,7 @@ def test_plot_titles_say_the_bands_are_t_cis_of_the_mean(grid: Path, monkeypatch
         titles.extend(ax.get_title() for ax in fig.axes)
         return Path(path)
 
-    monkeypatch.setattr(report, "_save", keep_titles)
+    monkeypatch.setattr(report, "save_figure", keep_titles)
     report.plot_accumulated_reward(interval_table(load_runs(grid)), grid / "fig9.png")
     assert titles == ["accumulated reward (mean over seeds, 95% t CI)"]
 

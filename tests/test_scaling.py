@@ -103,7 +103,7 @@ def test_the_success_panel_says_mean_over_seeds_and_t_ci(grid: Path, monkeypatch
         labels.extend(ax.get_ylabel() for ax in fig.axes)
         return Path(path)
 
-    monkeypatch.setattr(scaling, "_save", keep_labels)
+    monkeypatch.setattr(scaling, "save_figure", keep_labels)
     write_report(grid)
     assert labels == ["final success (mean over seeds, 95% t CI)", "training agent-steps / s"]
 

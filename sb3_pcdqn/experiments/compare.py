@@ -41,9 +41,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
-from sb3_pcdqn.experiments.report import _cell_axes, _t_half_width
+from sb3_pcdqn.experiments.intervals import cell_axes
+from sb3_pcdqn.experiments.stats import bootstrap_diff_ci, mann_whitney_p, t_interval
 
 COMPARE_COLUMNS = ("cell", "seeds", "final_success_mean", "final_success_mean_ci_low", "final_success_mean_ci_high",
                    "diff_mean", "diff_mean_ci_low", "diff_mean_ci_high", "p_value", "late_success", "late_std",
@@ -52,7 +52,7 @@ HEADERS = ("cell", "seeds", "final success, mean [95% t CI]", "diff of means vs 
            "late success", "late std", "peak (trials)", "final return")
 """The header of :func:`markdown`'s table."""
 BOOTSTRAP_SEED = 20_240_618
-BOOTSTRAP_RESAMPLES = 10_000
+"""The seed of the generator behind the bootstrap CI of each difference of means (:func:`compare`)."""
 
 
 def load_cell(name: str) -> pd.DataFrame:
@@ -68,7 +68,7 @@ def load_cell(name: str) -> pd.DataFrame:
         frame = frame[frame["variant"].astype(str) == variant]
         if frame.empty:
             raise ValueError(f"{name}: no variant {variant!r} in {path}")
-    axes = [a for a in _cell_axes(frame) if a != "variant" or not sep]
+    axes = [a for a in cell_axes(frame) if a != "variant" or not sep]
     cells = frame.groupby(axes, dropna=False).ngroups if axes else 1
     if cells != 1:
         raise ValueError(f"{name}: names {cells} cells of {path} (axes {', '.join(axes)}); name one variant")
@@ -83,8 +83,8 @@ def compare(cells: Sequence[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
     rows = []
     for (name, frame), final in zip(cells, finals):
         reference = finals[0]
-        low, high = _t_interval(final)
-        diff_low, diff_high = _bootstrap_diff(final, reference)
+        low, high = t_interval(final)
+        diff_low, diff_high = bootstrap_diff_ci(final, reference, seed=BOOTSTRAP_SEED)
         late = _late(frame)
         curve = frame.groupby("trial_end")["success"].mean().sort_index()
         peak = int(np.argmax(curve.to_numpy()))
@@ -97,7 +97,7 @@ def compare(cells: Sequence[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
             "diff_mean": float(final.mean() - reference.mean()),
             "diff_mean_ci_low": diff_low,
             "diff_mean_ci_high": diff_high,
-            "p_value": math.nan if final is reference else _mann_whitney(final, reference),
+            "p_value": math.nan if final is reference else mann_whitney_p(final, reference),
             "late_success": float(late["mean"].mean()),
             "late_std": float(late["std"].mean()),
             "peak_success": float(curve.iloc[peak]),
@@ -119,27 +119,6 @@ def _late(frame: pd.DataFrame) -> pd.DataFrame:
         return pd.Series({"mean": half.mean(), "std": half.std(ddof=1) if len(half) > 1 else 0.0})
 
     return pd.DataFrame([one(run) for _, run in frame.groupby("run_id")])
-
-
-def _t_interval(values: np.ndarray) -> tuple[float, float]:
-    """The t-based 95% CI of the mean of ``values``, clipped to [0, 1]."""
-    mean, half = float(values.mean()), _t_half_width(values)
-    return max(0.0, mean - half), min(1.0, mean + half)
-
-
-def _bootstrap_diff(values: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    """The 95% percentile-bootstrap CI of ``mean(values) - mean(reference)``, each resampled on its own."""
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    a = values[rng.integers(0, len(values), size=(BOOTSTRAP_RESAMPLES, len(values)))].mean(axis=1)
-    b = reference[rng.integers(0, len(reference), size=(BOOTSTRAP_RESAMPLES, len(reference)))].mean(axis=1)
-    low, high = np.percentile(a - b, [2.5, 97.5])
-    return float(low), float(high)
-
-
-def _mann_whitney(values: np.ndarray, reference: np.ndarray) -> float:
-    if np.ptp(np.concatenate([values, reference])) == 0:
-        return 1.0  # every value equal: no evidence of a difference
-    return float(stats.mannwhitneyu(values, reference, alternative="two-sided").pvalue)
 
 
 def markdown(table: pd.DataFrame) -> str:

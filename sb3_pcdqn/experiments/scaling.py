@@ -38,7 +38,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from sb3_pcdqn.experiments.report import BAND_LABEL, _cell_axes, _figure, _plain, _save, _style_axes, _t_half_width
+from sb3_pcdqn.experiments.figures import BAND_LABEL, agg_figure, save_figure, style_axes
+from sb3_pcdqn.experiments.intervals import cell_axes, plain
+from sb3_pcdqn.experiments.stats import t_half_width
 
 AXIS = "env.n_agents"
 SCALING_COLUMNS = ("seeds", "final_success_mean", "final_success_mean_ci_half_width", "wall_time_s",
@@ -47,7 +49,7 @@ SCALING_COLUMNS = ("seeds", "final_success_mean", "final_success_mean_ci_half_wi
 
 def has_scaling_axis(intervals: pd.DataFrame) -> bool:
     """Whether the interval table has an ``env.n_agents`` cell axis with more than one value."""
-    return AXIS in _cell_axes(intervals) and intervals[AXIS].nunique() > 1
+    return AXIS in cell_axes(intervals) and intervals[AXIS].nunique() > 1
 
 
 def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
@@ -56,12 +58,12 @@ def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
     Raises ``ValueError`` naming the run when a run's ``run.json`` is missing or lacks its timing.
     """
     runs_dir = Path(out_dir) / "runs"
-    axes = _cell_axes(intervals)
+    axes = cell_axes(intervals)
     last = intervals.groupby("run_id", sort=False).tail(1)
     rows = []
     for key, frame in last.groupby(axes, sort=False, dropna=False):
         values = key if isinstance(key, tuple) else (key,)
-        cell = {axis: _plain(value) for axis, value in zip(axes, values)}
+        cell = {axis: plain(value) for axis, value in zip(axes, values)}
         success = frame["success"].to_numpy(dtype=float)
         timing = np.array([_timing(runs_dir / run_id) for run_id in frame["run_id"]])  # (seeds, 3)
         wall, agent_steps = timing[:, 0], timing[:, 1] / timing[:, 0]
@@ -71,7 +73,7 @@ def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
             **cell,
             "seeds": len(frame),
             "final_success_mean": float(success.mean()),
-            "final_success_mean_ci_half_width": _t_half_width(success),
+            "final_success_mean_ci_half_width": t_half_width(success),
             "wall_time_s": float(wall.mean()),
             "agent_steps_per_s": mean_rate,
             "steps_per_s": float((agent_steps / slots).mean()),
@@ -97,10 +99,11 @@ def _timing(run_dir: Path) -> tuple[float, float, float]:
 def plot_scaling(table: pd.DataFrame, path: str | Path) -> Path:
     """Two panels against the number of agents (log2 x axis): final success, the mean over seeds with
     its t-based 95% CI as error bars, and training throughput in agent-steps/s (log y axis); a line
-    per combination of the other axes."""
+    per combination of the other axes. Saved atomically to ``path`` as PNG (:func:`~.figures.save_figure`);
+    returns ``path`` as a Path."""
     others = [c for c in table.columns[: list(table.columns).index("seeds")] if c != AXIS]
     varying = [a for a in others if table[a].nunique(dropna=False) > 1] or others
-    fig = _figure(figsize=(8.4, 3.6))
+    fig = agg_figure(figsize=(8.4, 3.6))
     left, right = fig.subplots(1, 2)
     groups: Sequence[tuple[Any, pd.DataFrame]] = list(table.groupby(others, sort=False, dropna=False)) if others \
         else [((), table)]
@@ -122,11 +125,11 @@ def plot_scaling(table: pd.DataFrame, path: str | Path) -> Path:
         ax.set_xscale("log", base=2)
         ax.set_xticks(sorted(table[AXIS].unique()), [str(v) for v in sorted(table[AXIS].unique())])
         ax.set_xlabel("agents", fontsize=9)
-        _style_axes(ax)
+        style_axes(ax)
     left.set_ylim(-0.02, 1.02)
     left.set_ylabel(f"final success ({BAND_LABEL})", fontsize=9)
     right.set_yscale("log")
     right.set_ylabel("training agent-steps / s", fontsize=9)
     handles, labels = left.get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside right center", fontsize=7, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
