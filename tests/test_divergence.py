@@ -10,8 +10,10 @@ import torch as th
 from cli_helpers import CLI
 
 from sb3_pcdqn import PCDQN
-from sb3_pcdqn.dqn.trials import DivergenceError, DivergenceGuard, TrialDQN, TrialQRDQN
+from sb3_pcdqn.baselines import TrialDQN, TrialQRDQN
+from sb3_pcdqn.dqn.trials import DivergenceGuard
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+from sb3_pcdqn.errors import DivergenceError
 
 SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 
@@ -20,7 +22,7 @@ def test_train_with_an_absurd_learning_rate_names_the_run_and_the_step(tmp_path:
     (tmp_path / "lr.yaml").write_text("algo: {learning_rate: 1.0e+30}\n")
     done = subprocess.run(CLI + ["train", str(SMOKE_YAML), "--override", "lr.yaml", "--trials", "60", "--out", "r",
                                  "--no-progress"], cwd=tmp_path, capture_output=True, text=True, timeout=180)
-    assert done.returncode == 2
+    assert done.returncode == DivergenceError.exit_status == 3  # a status of its own (sb3_pcdqn.errors)
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith("sb3-pcdqn train: error: run pcdqn__seed=0: non-finite loss")
     assert "at gradient step" in last and "timestep" in last

@@ -21,7 +21,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from torch import nn
 
 from sb3_pcdqn import PCDQN, PrioritizedReplayBuffer, make_minefield_vec_env
-from sb3_pcdqn.evaluation import outcome_rates, run_trials
+from sb3_pcdqn.envs.records import outcome_rates
+from sb3_pcdqn.rollouts import run_trials
 
 SMALL_MF = dict(size=8, n_agents=2, n_mines=3)
 

@@ -182,21 +182,21 @@ def test_vec_env_run_invariants(knobs: dict[str, Any], n_worlds: int, seed: int,
             if "trial" not in info:
                 continue
             rec = info["trial"]
-            w = rec["world"]
+            w = rec.world
             assert i == w * N
-            assert rec["index"] == n_records
+            assert rec.index == n_records
             n_records += 1
-            assert 1 <= rec["steps"] <= knobs["max_steps"]
-            outcomes = tuple(rec["outcomes"])
+            assert 1 <= rec.steps <= knobs["max_steps"]
+            outcomes = tuple(rec.outcomes)
             assert len(outcomes) == N and set(outcomes) <= OUTCOME_NAMES
-            counts = [rec[name] for name in ("arrived", "hit_mine", "collision", "timeout")]
+            counts = [getattr(rec, name) for name in ("arrived", "hit_mine", "collision", "timeout")]
             assert sum(counts) == N
             assert counts == [outcomes.count(name) for name in ("arrived", "hit_mine", "collision", "timeout")]
             # the record agrees with what the slots reported during the trial
             assert seen[w] == dict(enumerate(outcomes))
-            if rec["steps"] < knobs["max_steps"]:
-                assert rec["timeout"] == 0
-            assert rec["team_return"] == pytest.approx(returns[w], abs=1e-4)
+            if rec.steps < knobs["max_steps"]:
+                assert rec.timeout == 0
+            assert rec.team_return == pytest.approx(returns[w], abs=1e-4)
             seen[w] = {}
             returns[w] = 0.0
         # slots never carry "trial" except a world's first slot

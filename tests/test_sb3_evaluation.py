@@ -14,10 +14,10 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecMonitor
 
 from sb3_pcdqn import PCDQN, MinefieldVecEnv, make_minefield_vec_env
+from sb3_pcdqn.baselines import TrialDQN, TrialQRDQN
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
-from sb3_pcdqn.dqn.trials import TrialDQN, TrialQRDQN
 from sb3_pcdqn.envs.core import OUTCOMES
-from sb3_pcdqn.evaluation import run_trials
+from sb3_pcdqn.rollouts import run_trials
 
 TASK: dict[str, Any] = {"size": 8, "n_agents": 3, "n_mines": 4, "max_steps": 12}
 N_WORLDS = 2
@@ -107,9 +107,9 @@ def test_evaluate_policy_episodes_are_the_agents_of_the_first_trials() -> None:
                                  return_episode_rewards=True)
     records = run_trials(model, make_minefield_vec_env(n_worlds=N_WORLDS, **TASK), n_trials=4 * k * N_WORLDS,
                          seed=EVAL_SEED)
-    first = [r for r in records if r["world_trial"] < k]
+    first = [r for r in records if r.world_trial < k]
     assert len(first) == k * N_WORLDS and len(returns) == len(outcomes) == n_episodes
-    assert {name: outcomes.count(name) for name in OUTCOMES} == {name: sum(r[name] for r in first)
+    assert {name: outcomes.count(name) for name in OUTCOMES} == {name: sum(getattr(r, name) for r in first)
                                                                  for name in OUTCOMES}
 
 

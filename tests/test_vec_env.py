@@ -79,10 +79,10 @@ def test_done_slot_then_padding_then_restart() -> None:
     assert infos[1]["terminal_observation"][17] == pytest.approx((7 - 5) / 7)  # at (5,5)
     trial = infos[0]["trial"]
     assert "trial" not in infos[1]
-    assert trial["steps"] == 4 and trial["world"] == 0 and trial["index"] == 0 and trial["world_trial"] == 0
-    assert trial["outcomes"] == ("hit_mine", "timeout")
-    assert (trial["arrived"], trial["hit_mine"], trial["collision"], trial["timeout"]) == (0, 1, 0, 1)
-    assert trial["team_return"] == pytest.approx(-1.0)
+    assert trial.steps == 4 and trial.world == 0 and trial.index == 0 and trial.world_trial == 0
+    assert trial.outcomes == ("hit_mine", "timeout")
+    assert (trial.arrived, trial.hit_mine, trial.collision, trial.timeout) == (0, 1, 0, 1)
+    assert trial.team_return == pytest.approx(-1.0)
     # the world restarted: every slot observes the first state of trial 1
     assert core.trial.tolist() == [1] and core.t.tolist() == [0] and core.active.tolist() == [[True, True]]
     assert (core.x.tolist(), core.y.tolist()) != (old_cells[0].tolist(), old_cells[1].tolist())
@@ -114,10 +114,10 @@ def test_arrival_and_collision_outcomes_and_team_return() -> None:
     assert infos[0]["padding"] is True
     assert r2.tolist() == pytest.approx([0.0, -1.0, -1.0])
     trial = infos[0]["trial"]
-    assert trial["outcomes"] == ("arrived", "collision", "collision")
-    assert (trial["arrived"], trial["hit_mine"], trial["collision"], trial["timeout"]) == (1, 0, 2, 0)
-    assert trial["steps"] == 2
-    assert trial["team_return"] == pytest.approx(1.0 - 0.25 - 0.25 - 1.0 - 1.0)
+    assert trial.outcomes == ("arrived", "collision", "collision")
+    assert (trial.arrived, trial.hit_mine, trial.collision, trial.timeout) == (1, 0, 2, 0)
+    assert trial.steps == 2
+    assert trial.team_return == pytest.approx(1.0 - 0.25 - 0.25 - 1.0 - 1.0)
 
 
 def _run(env, n_steps: int, action_seed: int) -> list[tuple]:
@@ -170,17 +170,17 @@ def test_random_play_bookkeeping() -> None:
             rec = infos[w * N]["trial"]
             assert all(len(s) == 1 for s in seen[w])  # one outcome per agent per trial
             outs = tuple(s[0] for s in seen[w])
-            assert rec["outcomes"] == outs
+            assert rec.outcomes == outs
             counts = Counter(outs)
-            assert [rec[k] for k in ("arrived", "hit_mine", "collision", "timeout")] == [
+            assert [getattr(rec, k) for k in ("arrived", "hit_mine", "collision", "timeout")] == [
                 counts["arrived"], counts["hit_mine"], counts["collision"], counts["timeout"]]
-            assert rec["arrived"] + rec["hit_mine"] + rec["collision"] + rec["timeout"] == N
-            assert rec["team_return"] == pytest.approx(returns[w], abs=1e-5)
-            assert rec["steps"] == steps[w] <= max_steps
+            assert rec.arrived + rec.hit_mine + rec.collision + rec.timeout == N
+            assert rec.team_return == pytest.approx(returns[w], abs=1e-5)
+            assert rec.steps == steps[w] <= max_steps
             if counts["timeout"]:
-                assert rec["steps"] == max_steps
-            assert rec["world"] == w
-            indices.append(rec["index"])
+                assert rec.steps == max_steps
+            assert rec.world == w
+            indices.append(rec.index)
             n_trials += 1
             seen[w] = [[] for _ in range(N)]
             returns[w] = 0.0
