@@ -5,6 +5,8 @@
 - :class:`DivergenceError`, status 3: training diverged (a non-finite or absurd loss, Q-values or
   network parameters);
 - :class:`GridBusyError`, status 4: another grid or tune process holds the output folder; try later;
+- :class:`StorageError`, status 1: the Optuna storage failed (a full disk or a read-only file under
+  an embedded ``study.db``, a server gone); a malformed URL or a refused login is a ``ConfigError``;
 - :class:`TuneError`: a tune worker process failed, with the status of the worker's own error.
 
 Every other failure the command line reports as one line: a ``ValueError`` (bad input that a lower
@@ -51,6 +53,10 @@ class GridBusyError(PCDQNError, RuntimeError):
     """Another grid or tune process holds the output folder's lock."""
 
     exit_status = 4
+
+
+class StorageError(PCDQNError):
+    """The Optuna storage failed for a reason of the system (full disk, read-only file, lost server)."""
 
 
 class TuneError(PCDQNError):

@@ -1,12 +1,13 @@
-"""What the CLI and fuzz tests share: how to start ``sb3-pcdqn``, running many cases at once, a time limit."""
+"""What the CLI and fuzz tests share: how to run ``sb3-pcdqn``, running many cases at once, a time limit."""
 
 from __future__ import annotations
 
 import contextlib
 import shutil
 import signal
+import subprocess
 import sys
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,22 @@ from typing import Any
 _EXE = shutil.which("sb3-pcdqn")
 CLI = [_EXE] if _EXE else [sys.executable, "-m", "sb3_pcdqn.cli"]
 """The command line that starts the CLI: the installed script, else ``python -m sb3_pcdqn.cli``."""
+
+
+def run_cli(args: Sequence[object], cwd: Path, timeout: float = 300, cli: Sequence[str] = CLI,
+            **kwargs: Any) -> subprocess.CompletedProcess[str]:
+    """``sb3-pcdqn ARGS`` (each argument through ``str``) in ``cwd``, its output captured as text.
+
+    ``timeout`` (seconds) fails a hang instead of stalling the suite; ``kwargs`` go to ``subprocess.run``.
+    """
+    return subprocess.run([*cli, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          **kwargs)
+
+
+def start_cli(args: Sequence[object], cwd: Path, text: bool = False) -> subprocess.Popen[Any]:
+    """``sb3-pcdqn ARGS`` started in ``cwd`` with its stdout and stderr piped (to kill it, or wait for it)."""
+    return subprocess.Popen([*CLI, *map(str, args)], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=text)
 
 
 def run_cases(cases: Iterable[str], run_case: Callable[[str, Path], Any], root: Path) -> dict[str, Any]:

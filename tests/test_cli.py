@@ -3,18 +3,13 @@
 from __future__ import annotations
 
 import re
-import subprocess
 from pathlib import Path
 
 import pytest
-from cli_helpers import CLI
+from cli_helpers import run_cli
 
 from sb3_pcdqn.cli import run_random_demo
 from sb3_pcdqn.envs.core import OUTCOMES
-
-
-def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(CLI + args, cwd=cwd, capture_output=True, text=True, timeout=120)
 
 
 def _rates(stdout: str) -> dict[str, float]:
@@ -23,7 +18,7 @@ def _rates(stdout: str) -> dict[str, float]:
 
 
 def test_demo_prints_four_rates_that_sum_to_one(tmp_path: Path) -> None:
-    proc = _run(["demo", "--trials", "200", "--no-progress"], tmp_path)
+    proc = run_cli(["demo", "--trials", "200", "--no-progress"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     rates = _rates(proc.stdout)
     assert sorted(rates) == sorted(OUTCOMES)
@@ -32,8 +27,8 @@ def test_demo_prints_four_rates_that_sum_to_one(tmp_path: Path) -> None:
 
 
 def test_demo_same_seed_same_rates(tmp_path: Path) -> None:
-    first = _run(["demo", "--trials", "150", "--seed", "7", "--no-progress"], tmp_path)
-    second = _run(["demo", "--trials", "150", "--seed", "7", "--no-progress"], tmp_path)
+    first = run_cli(["demo", "--trials", "150", "--seed", "7", "--no-progress"], tmp_path)
+    second = run_cli(["demo", "--trials", "150", "--seed", "7", "--no-progress"], tmp_path)
     assert first.stdout == second.stdout
 
 
@@ -56,7 +51,7 @@ def test_random_demo_function_counts_trials() -> None:
     ],
 )
 def test_bad_command_lines_exit_2_with_message(tmp_path: Path, args: list[str], message: str) -> None:
-    proc = _run(args + ["--no-progress"] if args[0] == "demo" else args, tmp_path)
+    proc = run_cli(args + ["--no-progress"] if args[0] == "demo" else args, tmp_path)
     assert proc.returncode == 2
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr

@@ -32,7 +32,9 @@ from typing import Any
 
 import pytest
 import yaml
-from cli_helpers import CLI
+from cli_helpers import CLI, run_cli
+
+from sb3_pcdqn.experiments.files import is_temporary
 
 SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 SLOW_WRITES = Path(__file__).resolve().parent / "slow_writes.py"
@@ -52,11 +54,6 @@ TUNE_TRIALS = 3
 
 
 # ---------------------------------------------------------------------------- helpers
-def _run(args: list[Any], cwd: Path, timeout: float = 300, **kwargs: Any) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(CLI + [str(a) for a in args], cwd=cwd, capture_output=True, text=True, timeout=timeout,
-                          **kwargs)
-
-
 def _tree_bytes(folder: Path, names: Iterator[str] | list[str]) -> dict[str, bytes]:
     return {name: (folder / name).read_bytes() for name in names}
 
@@ -66,12 +63,8 @@ def _grid_bytes(out: Path) -> dict[str, bytes]:
     return _tree_bytes(out, [*(f"runs/{r}/trials.csv" for r in sorted(SMOKE_RUNS)), *REPORT_FILES])
 
 
-def _is_temporary(path: Path) -> bool:
-    return path.name.startswith(".") and (".tmp-" in path.name or path.name.endswith(".tmp"))
-
-
 def _temporaries(folder: Path) -> list[Path]:
-    return [p for p in folder.rglob(".*") if _is_temporary(p)]
+    return [p for p in folder.rglob(".*") if is_temporary(p)]
 
 
 def _check_whole(path: Path) -> None:
@@ -207,7 +200,7 @@ def _kill_repeatedly(args: list[Any], cwd: Path, out: Path, seed: int, delays: t
 def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """``grids/smoke.yaml`` run once, uninterrupted, with ``--jobs 1``."""
     root = tmp_path_factory.mktemp("reference")
-    done = _run(["grid", SMOKE_YAML, "--out", "ref", "--jobs", "1", "--no-progress"], root)
+    done = run_cli(["grid", SMOKE_YAML, "--out", "ref", "--jobs", "1", "--no-progress"], root)
     assert done.returncode == 0, done.stderr
     return {"root": root, "out": root / "ref", "bytes": _grid_bytes(root / "ref")}
 
@@ -216,7 +209,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 def test_smoke_grid_run_again_and_with_two_jobs_gives_the_same_bytes(reference: dict[str, Any]) -> None:
     root = reference["root"]
     for out, jobs in (("again", "1"), ("two_jobs", "2")):
-        done = _run(["grid", SMOKE_YAML, "--out", out, "--jobs", jobs, "--no-progress"], root)
+        done = run_cli(["grid", SMOKE_YAML, "--out", out, "--jobs", jobs, "--no-progress"], root)
         assert done.returncode == 0, done.stderr
         assert {p.name for p in (root / out / "runs").iterdir()} == SMOKE_RUNS
         assert _grid_bytes(root / out) == reference["bytes"], out
@@ -230,7 +223,7 @@ def test_train_killed_at_random_moments_then_finished_gives_the_uninterrupted_by
         reference: dict[str, Any], tmp_path: Path) -> None:
     args = ["train", SMOKE_YAML, "--out", "run", "--no-progress", "--force"]  # pcdqn, seed 0, 60 trials
     t0 = time.monotonic()
-    first = _run([*args[:2], "--out", "first", "--no-progress"], tmp_path)  # how long one lasts, uninterrupted
+    first = run_cli([*args[:2], "--out", "first", "--no-progress"], tmp_path)  # how long one lasts, uninterrupted
     duration = time.monotonic() - t0
     assert first.returncode == 0, first.stderr
     files = ["run/config.yaml", "run/trials.csv", "run/model.zip", "run/run.json", "run/DONE"]
@@ -238,7 +231,7 @@ def test_train_killed_at_random_moments_then_finished_gives_the_uninterrupted_by
     kills, mid_write = _kill_repeatedly(args, tmp_path, tmp_path / "run", 1, (0.3 * duration, 0.9 * duration), files,
                                         writes)
     assert kills >= KILLS and mid_write >= 1  # at least one kill came while a file was being written
-    done = _run(args, tmp_path)
+    done = run_cli(args, tmp_path)
     assert done.returncode == 0, done.stderr
     run = tmp_path / "run"
     assert {p.name for p in run.iterdir()} == RUN_FILES
@@ -252,13 +245,13 @@ def test_grid_killed_at_random_moments_resumes_to_the_uninterrupted_bytes(
     args = ["grid", SMOKE_YAML, "--out", "out", "--jobs", "1", "--no-progress"]
     # an invocation lasts at least its imports (about 2 s) and the report (1 to 2 s), even with nothing to run
     files = ["out/runs/*/trials.csv", "out/runs/*/DONE", "out/intervals.csv", "out/fig8_outcomes.png"]
-    writes = ["out/runs/*/.model.zip.tmp-*", "out/.fig9_accumulated_reward.png.*.tmp"]
+    writes = ["out/runs/*/.model.zip.tmp-*", "out/.fig9_accumulated_reward.png.tmp-*"]
     kills, mid_write = _kill_repeatedly(args, tmp_path, tmp_path / "out", 2, (0.5, 3.0), files, writes, kills=8)
     # two more with two worker processes, which die with the grid process
     more, _ = _kill_repeatedly([*args[:-2], "2", "--no-progress"], tmp_path, tmp_path / "out", 3, (2.5, 3.0),
                                ["out/runs/*/.trials.csv.tmp-*"], kills=2)
     assert kills + more >= KILLS and mid_write >= 1  # at least one kill came while a file was being written
-    done = _run(args, tmp_path)
+    done = run_cli(args, tmp_path)
     assert done.returncode == 0, done.stderr
     out = tmp_path / "out"
     _check_folder(out)
@@ -279,7 +272,7 @@ def test_tune_killed_at_random_moments_resumes_to_its_budget(tmp_path: Path) -> 
     kills, mid_write = _kill_repeatedly(args, tmp_path, tmp_path / "out", 4, (0.5, 4.0), files, writes, kills=9)
     more, _ = _kill_repeatedly([*args, "--jobs", "2"], tmp_path, tmp_path / "out", 5, (4.0, 5.0), kills=1)
     assert kills + more >= KILLS and mid_write >= 1  # at least one kill came while a file was being written
-    done = _run(args, tmp_path)
+    done = run_cli(args, tmp_path)
     assert done.returncode == 0, done.stderr
     out = tmp_path / "out"
     _check_folder(out)
@@ -362,7 +355,7 @@ def read_only_folder(tmp_path: Path) -> Iterator[Path]:
 
 
 def _assert_one_line(done: subprocess.CompletedProcess[str], verb: str, *needles: str) -> str:
-    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert done.returncode == 1, (done.returncode, done.stderr)  # the system's failure, not a usage error
     assert "Traceback" not in done.stderr
     lines = [line for line in done.stderr.splitlines() if not line.startswith("training ")]
     assert len(lines) == 1, done.stderr
@@ -396,7 +389,7 @@ def test_a_full_disk_stops_every_verb_with_one_line(reference: dict[str, Any], t
         # and 64 bytes for evaluate's CSV
         limit = {"tune": 32 * 1024, "evaluate": 64}.get(verb, 120 * 1024)
         extra = {} if mounted else {"preexec_fn": _file_size_limit(limit)}
-        line = _assert_one_line(_run(args, tmp_path, **extra), verb, str(folder))
+        line = _assert_one_line(run_cli(args, tmp_path, **extra), verb, str(folder))
         assert any(reason in line for reason in FULL), line
     assert not (folder / "run").exists()  # the failed run left nothing behind
     assert not (folder / "grid" / "runs").exists() or list((folder / "grid" / "runs").iterdir()) == []
@@ -417,6 +410,6 @@ def test_a_read_only_folder_stops_every_verb_with_one_line(reference: dict[str, 
         "compare": ["compare", f"{reference['out']}:pcdqn", "--out", folder / "compare.csv"],
     }
     for verb, args in cases.items():
-        line = _assert_one_line(_run(args, tmp_path), verb, str(folder))
+        line = _assert_one_line(run_cli(args, tmp_path), verb, str(folder))
         assert "Read-only file system" in line or "Permission denied" in line, line
     assert list(folder.iterdir()) == []

@@ -24,7 +24,7 @@ from typing import Any
 
 import pytest
 import yaml
-from cli_helpers import CLI, run_cases
+from cli_helpers import run_cases, run_cli, start_cli
 
 SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 
@@ -46,14 +46,6 @@ RUN_IDS = {"pcdqn__seed=0", "pcdqn__seed=1", "d3qn_per__seed=0", "d3qn_per__seed
 
 
 # ---------------------------------------------------------------------------- helpers
-def _run(args: list[str], cwd: Path, timeout: float = 180) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(CLI + [str(a) for a in args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
-
-
-def _popen(args: list[str], cwd: Path) -> subprocess.Popen[bytes]:
-    return subprocess.Popen(CLI + [str(a) for a in args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-
-
 def _small_grid_text(trials: int = TRIALS, **changes: Any) -> str:
     """grids/smoke.yaml with ``train.trials`` (and any other top-level section entries) replaced."""
     data = yaml.safe_load(SMOKE_YAML.read_text())
@@ -79,7 +71,7 @@ def _done_runs(out: Path) -> set[str]:
 
 
 def _temp_files(root: Path) -> list[Path]:
-    """Leftover temporary files: the runner's ``.NAME.tmp-PID`` and the report's ``.NAME.XXXX.tmp``."""
+    """Leftover temporary files (the writer's ``.NAME.tmp-PID-XXXXXXXX``)."""
     return [p for p in root.rglob("*") if p.name.startswith(".") and ".tmp" in p.name]
 
 
@@ -105,7 +97,7 @@ def smoke(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     root = tmp_path_factory.mktemp("smoke")
     grid = root / "smoke40.yaml"
     grid.write_text(_small_grid_text())
-    procs = {jobs: _popen(["grid", grid.name, "--out", f"j{jobs}", "--jobs", jobs, "--no-progress"], root)
+    procs = {jobs: start_cli(["grid", grid.name, "--out", f"j{jobs}", "--jobs", jobs, "--no-progress"], root)
              for jobs in (2, 1)}
     results = {}
     for jobs, proc in procs.items():
@@ -199,7 +191,7 @@ def test_report_verb_rewrites_byte_identical_csvs(smoke: dict[str, Any]) -> None
     out = smoke["j2"]
     for name in REPORT_FILES:
         (out / name).unlink()
-    proc = _run(["report", out], smoke["root"])
+    proc = run_cli(["report", out], smoke["root"])
     assert proc.returncode == 0, proc.stderr
     for name in REPORT_FILES:
         assert (out / name).is_file() and f"wrote {out / name}" in proc.stdout
@@ -212,7 +204,7 @@ def test_report_verb_rewrites_byte_identical_csvs(smoke: dict[str, Any]) -> None
 
 def test_rerun_skips_every_finished_run(smoke: dict[str, Any]) -> None:
     out = smoke["j2"]
-    proc = _run(["grid", smoke["grid"].name, "--out", out.name, "--jobs", "2", "--no-progress"], smoke["root"])
+    proc = run_cli(["grid", smoke["grid"].name, "--out", out.name, "--jobs", "2", "--no-progress"], smoke["root"])
     assert proc.returncode == 0, proc.stderr
     assert f"{out.name}: 0 runs done, 4 already finished, 0 failed" in proc.stdout
     for run_id in RUN_IDS:
@@ -241,7 +233,7 @@ def evaluated(smoke: dict[str, Any]) -> dict[str, Any]:
     """``evaluate`` of the pcdqn seed-0 model, 20 trials, seed 3, run twice."""
     model = smoke["j1"] / "runs" / "pcdqn__seed=0" / "model.zip"
     args = ["evaluate", model, "--trials", "20", "--seed", "3"]
-    return {"model": model, "args": args, "procs": [_run(args, smoke["root"]) for _ in range(2)]}
+    return {"model": model, "args": args, "procs": [run_cli(args, smoke["root"]) for _ in range(2)]}
 
 
 def test_evaluate_prints_the_same_four_rates_twice(evaluated: dict[str, Any]) -> None:
@@ -257,7 +249,7 @@ def test_evaluate_prints_the_same_four_rates_twice(evaluated: dict[str, Any]) ->
 
 
 def test_evaluate_writes_csv_and_gif(evaluated: dict[str, Any], tmp_path: Path) -> None:
-    proc = _run([*evaluated["args"], "--csv", "out/eval.csv", "--gif", "out/eval.gif"], tmp_path)
+    proc = run_cli([*evaluated["args"], "--csv", "out/eval.csv", "--gif", "out/eval.gif"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert _rates(proc.stdout) == _rates(evaluated["procs"][0].stdout)
     header, rows = _read_csv(tmp_path / "out" / "eval.csv")
@@ -299,7 +291,7 @@ def test_evaluate_never_unpickles_a_crafted_zip_without_trust(evaluated: dict[st
         for name, raw in members.items():
             archive.writestr(name, raw)
 
-    proc = _run(["evaluate", crafted, "--trials", "20", "--seed", "3"], tmp_path)
+    proc = run_cli(["evaluate", crafted, "--trials", "20", "--seed", "3"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert not marker.exists()
     assert _rates(proc.stdout) == _rates(evaluated["procs"][0].stdout)  # the same weights, the same trials
@@ -316,7 +308,7 @@ def test_train_writes_a_run_and_refuses_to_replace_it_without_force(tmp_path: Pa
     (tmp_path / "grid.yaml").write_text(_small_grid_text())
     args = ["train", "grid.yaml", "--variant", "d3qn_per", "--seed", "1", "--trials", "30", "--out", "run",
             "--no-progress"]
-    first = _run(args, tmp_path)
+    first = run_cli(args, tmp_path)
     assert first.returncode == 0, first.stderr
     run = tmp_path / "run"
     assert {p.name for p in run.iterdir()} == RUN_FILES
@@ -327,14 +319,14 @@ def test_train_writes_a_run_and_refuses_to_replace_it_without_force(tmp_path: Pa
     assert config["env"]["pheromone"] is False
     before = _snapshot(run)
 
-    again = _run(args, tmp_path)
+    again = run_cli(args, tmp_path)
     assert again.returncode == 2
     assert "--force" in again.stderr and "Traceback" not in again.stderr
     assert len(again.stderr.strip().splitlines()) == 1
     assert _snapshot(run) == before
 
     (run / "stale.txt").write_text("left by an earlier run\n")
-    forced = _run([*args, "--force"], tmp_path)
+    forced = run_cli([*args, "--force"], tmp_path)
     assert forced.returncode == 0, forced.stderr
     assert {p.name for p in run.iterdir()} == RUN_FILES  # the folder was replaced, not added to
     assert (run / "trials.csv").read_bytes() == before["trials.csv"]  # one seed, the same bytes
@@ -347,7 +339,7 @@ def test_killed_grid_resumes_and_loses_only_the_run_in_flight(smoke: dict[str, A
     grid.write_text(smoke["grid"].read_text())  # the module's grid: its --jobs 1 folder is the reference
     out = tmp_path / "out"
     args = ["grid", grid.name, "--out", out.name, "--jobs", "1", "--no-progress"]
-    proc = _popen(args, tmp_path)
+    proc = start_cli(args, tmp_path)
     deadline = time.monotonic() + 120
     try:
         while not _done_runs(out):
@@ -363,7 +355,7 @@ def test_killed_grid_resumes_and_loses_only_the_run_in_flight(smoke: dict[str, A
     assert len(started - finished) <= 1  # --jobs 1: one run in flight at most
     kept = {run_id: _snapshot(out / "runs" / run_id) for run_id in finished}
 
-    rerun = _run(args, tmp_path)
+    rerun = run_cli(args, tmp_path)
     assert rerun.returncode == 0, rerun.stderr
     n = len(finished)
     assert f"{out.name}: {len(RUN_IDS) - n} runs done, {n} already finished, 0 failed" in rerun.stdout
@@ -389,14 +381,14 @@ def test_second_grid_process_on_one_folder_is_refused(tmp_path: Path) -> None:
     grid = tmp_path / "long.yaml"
     grid.write_text(_small_grid_text(trials=3000, grid={"variant": ["pcdqn"], "seed": [0]}))  # ~40 s of work
     args = ["grid", grid.name, "--out", "out", "--jobs", "1", "--no-progress"]
-    first = _popen(args, tmp_path)
+    first = start_cli(args, tmp_path)
     try:
         deadline = time.monotonic() + 60
         while not ((tmp_path / "out" / ".lock").exists() and list((tmp_path / "out").glob("runs/*/config.yaml"))):
             assert first.poll() is None, f"the first grid ended early: {first.communicate()}"
             assert time.monotonic() < deadline, "the first grid never started a run"
             time.sleep(0.02)
-        second = _run(args, tmp_path, timeout=60)
+        second = run_cli(args, tmp_path, timeout=60)
         still_running = first.poll() is None
     finally:
         _kill(first)
@@ -501,7 +493,7 @@ def _bad_input_run(case: str, root: Path) -> tuple[subprocess.CompletedProcess[s
         else:
             (cwd / name).write_text(text)
     before = _snapshot(cwd)
-    proc = _run(args, cwd)
+    proc = run_cli(args, cwd)
     return proc, before, _snapshot(cwd)
 
 

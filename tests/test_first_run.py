@@ -7,20 +7,15 @@ from __future__ import annotations
 import json
 import re
 import shlex
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from cli_helpers import CLI
+from cli_helpers import run_cli
 
 from sb3_pcdqn.envs.core import OUTCOMES
 
 SHORT = "train: {trials: 20}\n"  # a fragment that shortens the smoke grid's runs
-
-
-def _run(args: list[str], cwd: Path, cli: list[str] = CLI) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*cli, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
 def _progress_lines(stderr: str, prefix: str) -> list[str]:
@@ -28,7 +23,7 @@ def _progress_lines(stderr: str, prefix: str) -> list[str]:
 
 
 def test_train_reports_the_last_interval_the_folder_and_what_to_try_next(tmp_path: Path) -> None:
-    proc = _run(["train", "smoke", "--trials", "60", "--out", "run"], tmp_path)
+    proc = run_cli(["train", "smoke", "--trials", "60", "--out", "run"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert out.startswith("finished 60 trials, "), out
@@ -55,16 +50,16 @@ def test_train_reports_the_last_interval_the_folder_and_what_to_try_next(tmp_pat
     (suggested,) = [line.removeprefix("next: ") for line in out.splitlines() if line.startswith("next: ")]
     assert suggested == "sb3-pcdqn evaluate run/model.zip --trials 100 --seed 0"
     args = shlex.split(suggested)[1:]
-    evaluated = _run(args, tmp_path)
+    evaluated = run_cli(args, tmp_path)
     assert evaluated.returncode == 0, evaluated.stderr
     assert "100 greedy trials" in evaluated.stdout
 
 
 def test_shipped_grids_by_name_from_any_folder(tmp_path: Path) -> None:
     (tmp_path / "short.yaml").write_text(SHORT)
-    by_name = _run(["grid", "smoke", "--override", "short.yaml", "--out", "a"], tmp_path)
+    by_name = run_cli(["grid", "smoke", "--override", "short.yaml", "--out", "a"], tmp_path)
     assert by_name.returncode == 0, by_name.stderr
-    by_path = _run(["grid", "grids/smoke.yaml", "--override", "short.yaml", "--out", "b", "--jobs", "2"], tmp_path,
+    by_path = run_cli(["grid", "grids/smoke.yaml", "--override", "short.yaml", "--out", "b", "--jobs", "2"], tmp_path,
                    cli=[sys.executable, "-m", "sb3_pcdqn"])
     assert by_path.returncode == 0, by_path.stderr
     runs = sorted(p.name for p in (tmp_path / "a" / "runs").iterdir())
@@ -80,7 +75,7 @@ def test_shipped_grids_by_name_from_any_folder(tmp_path: Path) -> None:
 
 
 def test_an_unknown_grid_name_lists_the_shipped_ones(tmp_path: Path) -> None:
-    proc = _run(["grid", "smok"], tmp_path)
+    proc = run_cli(["grid", "smok"], tmp_path)
     assert proc.returncode == 2
     (line,) = proc.stderr.splitlines()
     assert line.startswith("sb3-pcdqn grid: error: smok: no such file, and not the name of a shipped grid (")
@@ -89,7 +84,7 @@ def test_an_unknown_grid_name_lists_the_shipped_ones(tmp_path: Path) -> None:
 
 
 def test_device_and_tensorboard_log(tmp_path: Path) -> None:
-    proc = _run(["train", "smoke", "--trials", "20", "--out", "run", "--device", "cpu", "--tensorboard-log", "tb",
+    proc = run_cli(["train", "smoke", "--trials", "20", "--out", "run", "--device", "cpu", "--tensorboard-log", "tb",
                  "--no-progress"], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert json.loads((tmp_path / "run" / "run.json").read_text())["device"] == "cpu"
@@ -104,7 +99,7 @@ def test_a_device_that_cannot_be_used_is_one_line(tmp_path: Path, device: str) -
 
     if device.startswith("cuda") and torch.cuda.is_available():
         pytest.skip("this machine has CUDA")
-    proc = _run(["grid", "smoke", "--device", device], tmp_path)
+    proc = run_cli(["grid", "smoke", "--device", device], tmp_path)
     assert proc.returncode == 2
     (line,) = proc.stderr.splitlines()
     assert line.startswith(f"sb3-pcdqn grid: error: --device {device}"), line

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import optuna
 
-from sb3_pcdqn.errors import ConfigError
+from sb3_pcdqn.errors import ConfigError, StorageError
+
+#: what a database error says when the system, not the URL, is the cause (a StorageError, not a ConfigError)
+SYSTEM_FAILURES = ("disk is full", "disk I/O", "readonly", "read-only")
 
 
 def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
@@ -31,14 +34,15 @@ def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
         except Exception as err:  # SQLAlchemy raises many kinds for a bad URL or an unreachable server
             last = err
             if not isinstance(err, sqlalchemy.exc.DBAPIError) or any(
-                    text in str(err) for text in ("authentication", "disk is full", "disk I/O", "readonly",
-                                                  "read-only")):
+                    text in str(err) for text in ("authentication", *SYSTEM_FAILURES)):
                 break  # a malformed URL, an unknown dialect, a bad password, a full disk: trying again will not help
             time.sleep(0.5 * (attempt + 1))
     shown = hide_password(url)
     reason = str(last).replace(url, shown)
-    raise ConfigError(f"cannot open storage {shown!r}: {type(last).__name__}: {reason}".splitlines()[0],
-                      key=None if url.startswith("sqlite:") else "--storage") from None  # a file: the path says it
+    message = f"cannot open storage {shown!r}: {type(last).__name__}: {reason}".splitlines()[0]
+    if any(text in reason for text in SYSTEM_FAILURES):
+        raise StorageError(message) from None
+    raise ConfigError(message, key=None if url.startswith("sqlite:") else "--storage") from None  # a file: the path
 
 
 def hide_password(url: str) -> str:
