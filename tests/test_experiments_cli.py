@@ -26,6 +26,8 @@ import pytest
 import yaml
 from cli_helpers import run_cases, run_cli, start_cli
 
+from sb3_pcdqn.errors import GridBusyError
+
 SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 
 TRIALS_HEADER = "trial,world,steps,arrived,hit_mine,collision,timeout,team_return"
@@ -393,7 +395,7 @@ def test_second_grid_process_on_one_folder_is_refused(tmp_path: Path) -> None:
     finally:
         _kill(first)
     assert still_running, "the first grid finished before the second was refused: inconclusive"
-    assert second.returncode == 2
+    assert second.returncode == GridBusyError.exit_status == 4  # busy: try again later, not a usage error
     assert "another sb3-pcdqn process (grid or tune) is working on" in second.stderr and "out" in second.stderr
     assert len(second.stderr.strip().splitlines()) == 1 and "Traceback" not in second.stderr
     assert second.stdout == ""
