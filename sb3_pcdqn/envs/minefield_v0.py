@@ -29,8 +29,8 @@ Keywords, the same for all three: ``seed`` (keys the world's generator; ``reset(
 it), ``render_mode`` (None or ``"rgb_array"``), ``max_cycles`` (PettingZoo's usual name for the step
 limit, another name for ``max_steps``; give at most one of them) and any knob of
 :class:`~sb3_pcdqn.envs.config.MinefieldConfig` (``size``, ``n_agents``, ``n_mines``, ``actions``,
-``pheromone``, the reward weights, ...), each validated before a world is built. The README section
-"The Minefield Navigation Environment" lists every knob with its default and range.
+``pheromone``, the reward weights, ...), each validated before a world is built. docs/environment.md,
+Knobs, lists every knob with its default and range.
 
 An invalid action is a one-line ``ValueError`` naming the agent and the space in both APIs, e.g.
 ``agent_2: action 9 is not in Discrete(8) (an integer 0..7)``; numpy integer scalars and 0-d integer
