@@ -21,7 +21,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
 
-from sb3_pcdqn.envs.records import TrialRecord, finished_trials
+from sb3_pcdqn.envs.records import TrialRecord, finished_trials, outcome_rates
 from sb3_pcdqn.errors import DivergenceError
 
 _NO_LIMIT = sys.maxsize // 4
@@ -158,7 +158,7 @@ class LearnProgress(BaseCallback):
     def __init__(self, desc: str | None = None) -> None:
         super().__init__()
         self.desc = desc
-        self._recent: deque[tuple[int, int]] = deque(maxlen=self.WINDOW)
+        self._recent: deque[TrialRecord] = deque(maxlen=self.WINDOW)
 
     def _on_training_start(self) -> None:
         from sb3_pcdqn.progress import Progress
@@ -178,9 +178,8 @@ class LearnProgress(BaseCallback):
         status = None
         if finished:
             self._trials += len(finished)
-            self._recent.extend((record.arrived, record.n_agents) for record in finished)
-            arrived, agents = (sum(column) for column in zip(*self._recent))
-            status = f"success {arrived / agents:.1%} (last {len(self._recent)} trials)"
+            self._recent.extend(finished)
+            status = f"success {outcome_rates(self._recent)['arrived']:.1%} (last {len(self._recent)} trials)"
         self.progress.update(self._trials if self._by_trials else self.model.num_timesteps, status)
         return True
 
