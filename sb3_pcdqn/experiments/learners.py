@@ -89,11 +89,11 @@ class Learner:
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
         """The algorithm class (imported on first use)."""
-        return _resolve(self.algorithm)  # type: ignore[no-any-return]
+        return _resolve(self.algorithm)
 
     def policy_class(self) -> type[BasePolicy]:
         """The policy class (imported on first use)."""
-        return _resolve(self.policy)  # type: ignore[no-any-return]
+        return _resolve(self.policy)
 
     def build(self, algo: Mapping[str, Any], env: VecEnv, seed: int, device: str = "auto",
               tensorboard_log: str | None = None) -> BaseAlgorithm:
