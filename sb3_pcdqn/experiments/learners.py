@@ -11,7 +11,8 @@ asks of a learner:
   (``--trust`` loads through its ``load``), and :attr:`Learner.weights` (a pattern every tensor name of
   its saved ``policy.pth`` matches, to tell the user which learner a zip's weights belong to).
 
-Adding a learner is adding one :class:`Learner` to :data:`LEARNERS`. Classes are named as
+Adding a learner is adding one :class:`Learner` to :data:`LEARNERS` (or, from a plugin, one call of
+:func:`register`). Classes are named as
 ``"module:attribute"`` and imported on first use, so that validating a config never imports a
 baseline's library (sb3-contrib).
 
@@ -158,10 +159,33 @@ LEARNERS: dict[str, Learner] = {
 }
 
 #: every ``algo`` key of any learner: its check, and the learners that take it (in registry order)
-ALGO_SCHEMA: dict[str, tuple[Check, tuple[str, ...]]] = {
-    key: (check, tuple(n for n, other in LEARNERS.items() if key in other.keys))
-    for learner in LEARNERS.values() for key, check in learner.keys.items()
-}
+ALGO_SCHEMA: dict[str, tuple[Check, tuple[str, ...]]] = {}
+
+
+def _index_keys() -> None:
+    ALGO_SCHEMA.clear()
+    for learner in LEARNERS.values():
+        for key, check in learner.keys.items():
+            ALGO_SCHEMA[key] = (check, tuple(n for n, other in LEARNERS.items() if key in other.keys))
+
+
+def register(learner: Learner) -> None:
+    """Add ``learner`` to :data:`LEARNERS` (a plugin's learner; the package's own are listed above).
+
+    Grid files, the runner, ``evaluate`` and the benchmarks then know it by its name. Raises
+    ``ValueError`` for a name that is taken, or a key whose check differs from another learner's.
+    """
+    if learner.name in LEARNERS:
+        raise ValueError(f"a learner named {learner.name!r} is registered already")
+    for key, check in learner.keys.items():
+        if key in ALGO_SCHEMA and ALGO_SCHEMA[key][0][1] != check[1]:
+            raise ValueError(f"{learner.name}: algo key {key!r} allows {check[1]}, other learners "
+                             f"{ALGO_SCHEMA[key][0][1]}")
+    LEARNERS[learner.name] = learner
+    _index_keys()
+
+
+_index_keys()
 
 
 def _resolve(target: str) -> Any:
