@@ -150,8 +150,8 @@ def test_csv_and_gif_are_written(trained, tmp_path):
         rows = list(csv.DictReader(f))
     assert tuple(rows[0]) == TRIAL_COLUMNS
     assert len(rows) == 4
-    assert [int(r["trial"]) for r in rows] == [r["index"] for r in out["records"]]
-    assert [int(r["arrived"]) for r in rows] == [r["arrived"] for r in out["records"]]
+    assert [int(r["trial"]) for r in rows] == [r.index for r in out["records"]]
+    assert [int(r["arrived"]) for r in rows] == [r.arrived for r in out["records"]]
     with Image.open(tmp_path / "out" / "run.gif") as gif:
         assert gif.format == "GIF" and getattr(gif, "n_frames", 1) > 1
         assert gif.size[0] == 8 * 24
@@ -505,8 +505,9 @@ HOSTILE: dict[str, tuple[Build, str]] = {
     "config_empty": (model_with(text=b""), r"must be a mapping, got NoneType"),
     "config_not_yaml": (model_with(text=b"env: {size: [8, }\n"), r"yaml: not valid YAML \(while parsing"),
     "config_not_utf8": (model_with(text=b"learner: \xff\xfe pcdqn\n"), r"not valid YAML \(unacceptable character"),
-    "config_deeply_nested": (model_with(text=b"[" * 3_000), r"not valid YAML \(.*recursion"),
-    "config_billion_laughs": (model_with(text=billion_laughs()), r"learner: must be one of pcdqn, .*got \[\[\[\["),
+    "config_deeply_nested": (model_with(text=b"[" * 3_000), r"sb3_pcdqn\.yaml:1: nested more than 32 levels deep$"),
+    "config_billion_laughs": (model_with(text=billion_laughs()),
+                              r"sb3_pcdqn\.yaml:\d+: cell\.a\S*: the document expands to more than 100000 values"),
     "config_unknown_key": (model_with({**pcdqn_config(), "colour": "red"}),
                            r"unknown key\(s\) \['colour'\]; a run config holds name, run_id"),
     "config_unknown_learner": (model_with(pcdqn_config(learner="ppo")),
@@ -628,7 +629,7 @@ def test_a_plain_save_evaluates_with_the_run_config_beside_it(trained, tmp_path)
 
 # ---------------------------------------------------------------------------- a config given by path
 def records_of(result: dict) -> list[tuple]:
-    return [(r["index"], r["world"], r["steps"], r["outcomes"], r["team_return"]) for r in result["records"]]
+    return [(r.index, r.world, r.steps, r.outcomes, r.team_return) for r in result["records"]]
 
 
 @pytest.fixture(scope="module")
@@ -687,7 +688,7 @@ def test_the_given_config_wins_over_the_zips_own_and_nothing_is_unpickled(plain,
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(run_config("pcdqn", {}, env={**ENV, "max_steps": 3})))
     recorder = _Recorder(monkeypatch)
     result = evaluate(plain["runner_zip"], trials=6, seed=3, config=tmp_path / "config.yaml")
-    assert max(r["steps"] for r in result["records"]) <= 3  # the given config's env, not the member's (20)
+    assert max(r.steps for r in result["records"]) <= 3  # the given config's env, not the member's (20)
     assert recorder.unpickling() == []
     assert recorder.members == ["policy.pth"]  # the zip's sb3_pcdqn.yaml is not even opened
 
@@ -887,12 +888,12 @@ def test_the_gif_draws_the_csvs_trials_with_their_numbers(trained, tmp_path, mon
     with open(tmp_path / "t.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     by_trial = {int(r["trial"]): r for r in rows}
-    records = {r["index"]: r for r in out["records"]}
+    records = {r.index: r for r in out["records"]}
     assert len(out["gif"]) == 3 and {d["world"] for d in out["gif"]} == {0}
     assert [d["trial"] for d in out["gif"]] == [int(r["trial"]) for r in rows if r["world"] == "0"][:3]
     for drawn in out["gif"]:
         row, record = by_trial[drawn["trial"]], records[drawn["trial"]]
-        assert drawn["outcomes"] == record["outcomes"]
+        assert drawn["outcomes"] == record.outcomes
         assert [int(row[o]) for o in OUTCOMES] == [drawn["outcomes"].count(o) for o in OUTCOMES]
     assert [d["trial"] for d in out["gif"]] != [0, 1, 2]  # world 1 finished trials among them: numbers differ
     # one frame per step of each drawn trial and one for its start, captioned with the CSV's number and the world
@@ -907,11 +908,11 @@ def test_the_gif_draws_the_first_finished_trials_world_when_world_0_has_none(tra
     first = {}
     for seed in range(30):
         record = evaluate(trained["pcdqn"][1], trials=1, seed=seed, n_worlds=8)["records"][0]
-        first.setdefault(record["world"] != 0, (seed, record))
+        first.setdefault(record.world != 0, (seed, record))
     assert True in first, first  # some seed ends a trial of another world first
     seed, record = first[True]
     out = evaluate(trained["pcdqn"][1], trials=1, seed=seed, n_worlds=8, gif_path=tmp_path / "t.gif")
-    assert out["gif"] == [{"trial": 0, "world": record["world"], "outcomes": record["outcomes"]}]
+    assert out["gif"] == [{"trial": 0, "world": record.world, "outcomes": record.outcomes}]
 
 
 def test_a_large_field_gif_stays_small(trained, tmp_path):

@@ -1,0 +1,427 @@
+"""Reading a saved model zip safely: its file, its members, its run config (read and checked) and its
+weights, nothing unpickled. :mod:`.evaluate` checks the weights against the env and the network.
+
+**The config.** A zip written by the runner holds its run's config as the member ``sb3_pcdqn.yaml``;
+a zip without it takes ``config.yaml`` beside it (the run folder's). A zip saved by ``PCDQN.save`` (or
+SB3's ``save``) records neither: its config is given by path (``config=``, ``sb3-pcdqn evaluate
+--config FILE``), either a run config (a run folder's ``config.yaml``: it holds ``learner``,
+``run_id``, ``cell`` or ``seed``) or a grid file (any other mapping, read by
+:func:`~sb3_pcdqn.experiments.grid_file.load_grid`), whose ``variant`` (default: the file's first)
+must name exactly one cell (its runs differ in ``seed`` only); that cell's run is the config. A grid
+naming more than :data:`MAX_GRID_RUNS` runs is refused before it is expanded. **A config given by
+path wins over the zip's own member**, which is then never opened. Every config is read at most
+:data:`MAX_CONFIG_BYTES` (a file that is not a regular file, or larger, is refused unread), refused
+when nested too deep, when its aliases expand too far or when it repeats a key (:mod:`.yaml_reader`'s
+checks), loaded by ``yaml.safe_load`` and checked as a grid's run is.
+
+**Nothing is unpickled.** An SB3 zip's ``data`` member stores objects (schedules, spaces, the policy
+class, ...) as cloudpickle, and unpickling runs whatever code the file's author put there. Exactly two
+members are read (one, when a config is given by path): ``sb3_pcdqn.yaml``, as above, and
+``policy.pth``, at most 1 GiB, by ``torch.load(..., weights_only=True)``, which accepts only tensors
+and plain containers. No member is ever extracted to disk. Anything wrong with a file is a
+``ValueError`` (a missing file: ``FileNotFoundError``) whose message is one line naming the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import os
+import pickle
+import re
+import reprlib
+import stat
+import warnings
+import zipfile
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import torch as th
+import yaml
+
+from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.errors import ConfigError
+from sb3_pcdqn.experiments.config import TRAIN_SCHEMA, RunConfig, check_placement
+from sb3_pcdqn.experiments.grid_file import TOP_KEYS, load_grid
+from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.experiments.runner import CONFIG_MEMBER
+from sb3_pcdqn.experiments.yaml_reader import check_nesting, compose_lines, dotted
+
+FALLBACK_CONFIG = "config.yaml"
+"""The run folder's config, read when the zip has no ``CONFIG_MEMBER`` (``sb3_pcdqn.yaml``)."""
+POLICY_MEMBER = "policy.pth"
+"""The zip member holding the policy's state dict (online and target networks)."""
+MAX_CONFIG_BYTES = 1 << 18
+"""Largest config read (256 KiB; a run config takes about 1 KiB, and the safe YAML parser, pure Python,
+may take seconds on a crafted text of this size)."""
+MAX_POLICY_BYTES = 1 << 30
+"""Largest ``policy.pth`` read (1 GiB; a [256] network for 64 agents takes about 200 KiB)."""
+MAX_GRID_RUNS = 10_000
+"""Most runs a grid file given as ``config`` may name (it is expanded in full, about 0.1 ms a run)."""
+_MANY_RUNS = 10**12  # runs of a grid counted no further
+
+_RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunConfig))
+_RUN_ONLY_KEYS = tuple(k for k in _RUN_KEYS if k not in TOP_KEYS)  # a mapping holding one is a run config
+
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = 60
+
+def flat(text: object, limit: int = 300) -> str:
+    """``text`` on one line: control characters and whitespace runs become one space, then cut to ``limit``."""
+    one = " ".join(re.sub(r"\x1b\[[0-9;]*m|[\x00-\x1f\x7f]", " ", str(text)).split())
+    return one if len(one) <= limit else one[: limit - 3] + "..."
+
+
+def show(value: Any) -> str:
+    """A short one-line repr of a value read from a file (bounded even for huge or self-referencing ones)."""
+    return flat(_REPR.repr(value), limit=120)
+
+
+def _size(n: int) -> str:
+    """A limit in words: ``1 GiB``, ``256 KiB`` (limits are powers of two)."""
+    for unit, shift in (("GiB", 30), ("MiB", 20), ("KiB", 10)):
+        if n >= 1 << shift:
+            return f"{n >> shift} {unit}"
+    return f"{n} bytes"
+
+
+# ---------------------------------------------------------------------------- the zip
+def _check_path(zip_path: Path) -> None:
+    try:
+        mode = zip_path.stat().st_mode
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{zip_path}: no such file") from None
+    except OSError as e:
+        raise ValueError(f"{zip_path}: cannot be read ({e.strerror or e})") from None
+    if stat.S_ISDIR(mode):
+        inside = zip_path / "model.zip"
+        hint = f"; did you mean {inside}?" if inside.is_file() else ""
+        raise ValueError(f"{zip_path}: is a folder, not a model zip{hint}")
+    if not stat.S_ISREG(mode):
+        raise ValueError(f"{zip_path}: not a regular file, so not a model zip")
+
+
+@contextmanager
+def open_archive(zip_path: Path) -> Iterator[zipfile.ZipFile]:
+    """The zip, open; any failure to read its directory is a ``ValueError`` naming the file."""
+    _check_path(zip_path)
+    try:
+        f = open(zip_path, "rb")
+    except OSError as e:
+        raise ValueError(f"{zip_path}: cannot be read ({e.strerror or e})") from None
+    with f:
+        if os.fstat(f.fileno()).st_size == 0:
+            raise ValueError(f"{zip_path}: empty file (0 bytes), not a model zip")
+        try:
+            archive = zipfile.ZipFile(f)
+        except Exception as e:  # BadZipFile, and ValueError, OSError, EOFError, ... on a damaged directory
+            raise ValueError(f"{zip_path}: not a zip file, or a corrupted one ({flat(e)})") from None
+        with archive:
+            yield archive
+
+
+def _read_member(archive: zipfile.ZipFile, name: str, limit: int, zip_path: Path) -> bytes:
+    """The bytes of member ``name``, refused unread if it declares more than ``limit`` bytes."""
+    info = archive.getinfo(name)
+
+    def too_big(size: str) -> ValueError:
+        return ValueError(f"{zip_path}: member {name!r} holds {size} bytes uncompressed, more than the "
+                          f"{_size(limit)} this reader accepts; the zip is damaged or not a model zip")
+
+    if info.file_size > limit:
+        raise too_big(str(info.file_size))
+    try:
+        with archive.open(info) as member:
+            data = member.read(limit + 1)  # zipfile stops at the declared size and checks the CRC there
+    except Exception as e:  # BadZipFile (bad CRC), zlib.error, EOFError, NotImplementedError (compression),
+        # RuntimeError (encrypted), ... on a damaged member
+        raise ValueError(f"{zip_path}: member {name!r} is damaged or unreadable ({type(e).__name__}: "
+                         f"{flat(e)})") from None
+    if len(data) > limit:
+        raise too_big(f"more than {limit}")
+    return data
+
+
+def _members(names: list[str]) -> str:
+    shown = ", ".join(show(n) for n in sorted(names)[:8])
+    return f"{shown}, and {len(names) - 8} more" if len(names) > 8 else shown or "none"
+
+
+def _check_policy_member(archive: zipfile.ZipFile, zip_path: Path) -> None:
+    names = archive.namelist()
+    if POLICY_MEMBER not in names:
+        start = min((info.header_offset for info in archive.infolist()), default=0)
+        if start > 0:  # zipfile found a zip inside the file, e.g. the torch archive of a truncated model
+            raise ValueError(f"{zip_path}: not a zip file, or a corrupted one (the only zip directory found "
+                             f"is of a zip starting at byte {start}: the file is truncated or damaged)")
+        raise ValueError(f"{zip_path}: not an SB3 model zip (no {POLICY_MEMBER!r} member; members: "
+                         f"{_members(names)})")
+
+
+def _load_state(raw: bytes, zip_path: Path) -> dict[str, th.Tensor]:
+    """``policy.pth`` as a state dict, by ``torch.load(weights_only=True)`` (never unpickles code)."""
+    where = f"{zip_path}: {POLICY_MEMBER!r}"
+    try:
+        with warnings.catch_warnings():  # e.g. a pickle protocol torch did not write: the error says enough
+            warnings.simplefilter("ignore")
+            state = th.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        found = re.search(r"WeightsUnpickler error:\s*(.+?)(?:\.\s|\n\n|$)", str(e), flags=re.S)
+        detail = flat(found.group(1) if found else e, limit=160)
+        if not re.match(r"Unsupported global|Trying to call reduce", detail):  # not a pickle, or a broken one
+            raise ValueError(f"{where} is not a PyTorch file, or a damaged one ({detail})") from None
+        raise ValueError(
+            f"{where} is not a plain tensor file: torch.load(weights_only=True) refused it ({detail}); it holds "
+            "Python objects other than tensors, or is damaged: nothing in it is unpickled here, and SB3's own "
+            "loader (--trust) refuses it too"
+        ) from None
+    except Exception as e:  # RuntimeError, EOFError, KeyError, ... on a damaged or foreign file
+        raise ValueError(f"{where} is not a PyTorch file, or a damaged one ({type(e).__name__}: "
+                         f"{flat(e)})") from None
+    if not isinstance(state, Mapping) or not state:
+        held = "an empty mapping" if isinstance(state, Mapping) else type(state).__name__
+        raise ValueError(f"{where} does not hold a state dict of tensors (it holds {held})")
+    for key, value in state.items():
+        if not isinstance(key, str) or not isinstance(value, th.Tensor) or value.layout != th.strided:
+            raise ValueError(f"{where} does not hold a state dict of dense tensors ({show(key)}: "
+                             f"{type(value).__name__})")
+    return dict(state)
+
+
+# ---------------------------------------------------------------------------- config texts
+def _read_config_file(path: Path) -> bytes:
+    """The bytes of a config file, refused unread if it is not a regular file or holds more than
+    ``MAX_CONFIG_BYTES`` (opened without blocking, so a FIFO put in its place cannot stall the reader)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such file") from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL character in the name
+        raise ValueError(f"{path}: cannot be read ({getattr(e, 'strerror', None) or e})") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        if stat.S_ISDIR(mode):
+            raise ValueError(f"{path}: is a folder, not a config file")
+        raise ValueError(f"{path}: not a regular file, so not a config file")
+    with open(fd, "rb") as f:
+        try:
+            text = f.read(MAX_CONFIG_BYTES + 1)
+        except OSError as e:
+            raise ValueError(f"{path}: cannot be read ({e.strerror or e})") from None
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ValueError(f"{path}: more than the {_size(MAX_CONFIG_BYTES)} a config file may take")
+    return text
+
+
+def _parse_yaml(text: bytes, source: str) -> Any:
+    """``text`` by ``yaml.safe_load``, after :mod:`.yaml_reader`'s checks (nesting, aliases, keys)."""
+    try:
+        stream = cast(str, text)  # PyYAML reads bytes as it reads text, detecting the encoding
+        check_nesting(stream, source)
+        compose_lines(stream, source)
+        return yaml.safe_load(text)
+    except ConfigError:
+        raise
+    except Exception as e:  # YAMLError, and ValueError (a bad date), RecursionError (deep nesting), ...
+        raise ValueError(f"{source}: not valid YAML ({flat(e)})") from None
+
+
+def _own_config(archive: zipfile.ZipFile, zip_path: Path) -> tuple[Any, str]:
+    """The zip's own config as loaded, and where it comes from: its member, else ``config.yaml`` beside it."""
+    if CONFIG_MEMBER in archive.namelist():
+        source = f"{zip_path}:{CONFIG_MEMBER}"
+        return _parse_yaml(_read_member(archive, CONFIG_MEMBER, MAX_CONFIG_BYTES, zip_path), source), source
+    fallback = zip_path.parent / FALLBACK_CONFIG
+    if not fallback.is_file():
+        raise ValueError(
+            f"{zip_path}: no run config found: the zip has no {CONFIG_MEMBER!r} member and there is no "
+            f"{FALLBACK_CONFIG} beside it; a zip saved by plain model.save() (or PCDQN.save()) does not record "
+            f"the environment it was trained on: pass the config with --config FILE (config= in Python: the run's "
+            f"{FALLBACK_CONFIG} or a grid file), put the run's {FALLBACK_CONFIG} beside it, or save with "
+            "sb3_pcdqn.experiments.runner.save_model"
+        )
+    return _parse_yaml(_read_config_file(fallback), str(fallback)), str(fallback)
+
+
+# ---------------------------------------------------------------------------- a config given by path
+def _given_config(path: str | os.PathLike[str] | None, variant: str | None) -> tuple[Any, str] | None:
+    """The config given by path (None: none given) as loaded, and where it comes from: a run config as it
+    is, a grid file as the run of its one cell for ``variant``."""
+    if path is None:
+        if variant is not None:
+            raise ValueError(f"variant {show(variant)} picks a variant of a grid file given as the config "
+                             "(config=, --config FILE); no config was given")
+        return None
+    path = Path(path)
+    data = _parse_yaml(_read_config_file(path), str(path))
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a config must be a mapping (a run's {FALLBACK_CONFIG} or a grid file), "
+                         f"got {type(data).__name__}")
+    if any(k in data for k in _RUN_ONLY_KEYS):  # a run config
+        cell = data.get("cell")
+        own = cell.get("variant") if isinstance(cell, dict) else None
+        if variant is not None and variant != own:
+            raise ValueError(f"{path}: a run config (it holds {', '.join(k for k in _RUN_ONLY_KEYS if k in data)}), "
+                             f"of variant {show(own)}: variant {show(variant)} picks a variant of a grid file only")
+        return data, str(path)
+    return _grid_run(path, data, variant)
+
+
+def _grid_size(data: dict[Any, Any]) -> int:
+    """How many runs a grid mapping (as safe-loaded) names, counted from its axes without expanding them."""
+    grid = data.get("grid")
+    axes: dict[Any, Any] = grid if isinstance(grid, dict) else {}
+    lengths = [len(values) for values in axes.values() if isinstance(values, list)]
+    variants = data.get("variants")
+    if "variant" not in axes and isinstance(variants, dict):
+        lengths.append(len(variants))
+    n = 1
+    for length in lengths:
+        n = min(n * max(1, length), _MANY_RUNS)
+    return n
+
+
+def _grid_run(path: Path, data: dict[Any, Any], variant: str | None) -> tuple[dict[str, Any], str]:
+    """The resolved run of the one cell ``variant`` names in the grid file ``path`` (``data``: its mapping)."""
+    size = _grid_size(data)
+    if size > MAX_GRID_RUNS:
+        named = size if size < _MANY_RUNS else f"{_MANY_RUNS} or more"
+        raise ValueError(f"{path}: the grid names {named} runs, more than the {MAX_GRID_RUNS} a grid file given as "
+                         f"the config may name; pass the run's {FALLBACK_CONFIG} instead")
+    runs = load_grid(path).runs()
+    variants = list(dict.fromkeys(r.cell["variant"] for r in runs))
+    chosen = variant if variant is not None else variants[0]
+    if chosen not in variants:
+        raise ValueError(f"{path}: no variant {show(chosen)} in the grid; its variants: {', '.join(variants)}")
+    cells: dict[str, RunConfig] = {}
+    for run in runs:
+        if run.cell["variant"] == chosen:
+            cells.setdefault(repr(run.cell), run)  # runs of one cell differ in their seed only
+    if len(cells) > 1:
+        names = "; ".join(" ".join(f"{k}={show(v)}" for k, v in run.cell.items() if k != "variant")
+                          for run in list(cells.values())[:4])
+        more = f"; and {len(cells) - 4} more" if len(cells) > 4 else ""
+        raise ValueError(flat(
+            f"{path}: variant {chosen!r} names {len(cells)} cells of the grid ({names}{more}); evaluation takes "
+            f"the config of one: pass the {FALLBACK_CONFIG} of the run that saved the zip, or a grid file in "
+            "which the variant names one cell", limit=600))
+    run = next(iter(cells.values()))
+    return run.to_dict(), f"{path} (variant {chosen})"
+
+
+@dataclass(frozen=True)
+class SavedModel:
+    """What a model zip holds, read and checked: its config, the task and network it describes, the weights."""
+
+    config: dict[str, Any]
+    source: str  # where the config was read from, for messages
+    task: MinefieldConfig
+    network: dict[str, Any]  # the policy constructor's network kwargs
+    state: dict[str, th.Tensor]
+
+
+# ---------------------------------------------------------------------------- the run config
+def _check_config(config: Any, source: str) -> tuple[dict[str, Any], MinefieldConfig, dict[str, Any]]:
+    """A run config as read from YAML, checked; with the task it describes and the network kwargs."""
+    if not isinstance(config, dict):
+        raise ValueError(f"{source}: the run config must be a mapping, got {type(config).__name__}")
+    unknown = [k for k in config if k not in _RUN_KEYS]
+    if unknown:
+        raise ConfigError(f"unknown key(s) {show(unknown)}; a run config holds {', '.join(_RUN_KEYS)}", source)
+    learner = config.get("learner")
+    if not isinstance(learner, str) or learner not in LEARNERS:
+        raise ConfigError(f"must be one of {', '.join(LEARNERS)} (the learners this package evaluates), "
+                          f"got {show(learner)}", source, "learner")
+    task = _task(config.get("env"), source)
+    network = _network_kwargs(learner, config.get("algo"), source)
+    for key, value in _section(config.get("train"), source, "train").items():
+        _check_value(key, value, source, "train", list(TRAIN_SCHEMA))
+    return config, task, network
+
+
+def _section(value: Any, source: str, name: str) -> dict[Any, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(f"must be a mapping, got {show(value)}", source, name)
+    return value
+
+
+def _check_value(key: Any, value: Any, source: str, section: str, known: list[str], learner: str | None = None) -> Any:
+    """``value`` through its schema check (:data:`~sb3_pcdqn.experiments.config.TRAIN_SCHEMA` for ``train``,
+    else :data:`~sb3_pcdqn.experiments.learners.ALGO_SCHEMA`, whose keys apply to some learners only)."""
+    where = dotted((section, key))
+    if key not in known:
+        raise ConfigError(f"unknown key; known: {', '.join(known)}", source, where)
+    (check, text), learners = (TRAIN_SCHEMA[key], None) if section == "train" else ALGO_SCHEMA[key]
+    try:
+        checked = check(value)
+    except ValueError:
+        raise ConfigError(f"must be {text}, got {show(value)}", source, where) from None
+    if learners is not None and learner not in learners:
+        raise ConfigError(f"does not apply to learner {learner!r} (it applies to {', '.join(learners)})", source, where)
+    return checked
+
+
+def _task(env: Any, source: str) -> MinefieldConfig:
+    """The minefield the ``env`` knobs describe, checked as a grid's run is (the knobs, then the layout)."""
+    if not isinstance(env, dict):
+        raise ConfigError(f"must be a mapping of minefield knobs, got {show(env)}", source, "env")
+    for key, value in env.items():
+        if not isinstance(key, str):
+            raise ConfigError(f"knob names are strings, got {show(key)}", source, "env")
+        if not isinstance(value, (str, int, float)) or len(str(value)) > 100:  # no lists, maps, or long texts
+            raise ConfigError(f"not a minefield knob value: {show(value)}", source, dotted(("env", key)))
+    try:
+        task = MinefieldConfig.from_kwargs(**env)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"not a valid minefield: {flat(e)}", source, "env") from None
+    try:
+        check_placement(task)
+    except ValueError as e:  # a field too crowded to lay out
+        raise ConfigError(flat(e), source, "env") from None
+    return task
+
+
+def _network_kwargs(learner: str, algo: Any, source: str) -> dict[str, Any]:
+    """The policy constructor's network kwargs for the config's learner, defaults filled in.
+
+    Every ``algo`` key is checked as a grid file's (:data:`~sb3_pcdqn.experiments.learners.ALGO_SCHEMA`);
+    ``algo.policy_kwargs`` may repeat the network keys (those of the registry's learners), and wins.
+    """
+    algo = _section(algo, source, "algo")
+    policy_kwargs = _section(algo.get("policy_kwargs"), source, "algo.policy_kwargs")
+    values: dict[str, Any] = {}
+    network_keys = list(dict.fromkeys(key for other in LEARNERS.values() for key in other.network))
+    for key, value in algo.items():
+        if key != "policy_kwargs":
+            values[key] = _check_value(key, value, source, "algo", [*ALGO_SCHEMA, "policy_kwargs"], learner)
+    for key, value in policy_kwargs.items():
+        values[key] = _check_value(key, value, source, "algo.policy_kwargs", network_keys, learner)
+    return LEARNERS[learner].network_kwargs(values)
+
+
+# ---------------------------------------------------------------------------- reading a model
+def read_config(zip_path: Path, config: str | os.PathLike[str] | None = None,
+                variant: str | None = None) -> dict[str, Any]:
+    """The run config a model is evaluated with, checked: ``config`` if given, else the zip's
+    ``sb3_pcdqn.yaml``, else ``config.yaml`` beside it."""
+    with open_archive(zip_path) as archive:
+        data, source = _given_config(config, variant) or _own_config(archive, zip_path)
+    return _check_config(data, source)[0]
+
+
+def read_model(zip_path: Path, config: str | os.PathLike[str] | None = None,
+               variant: str | None = None) -> SavedModel:
+    """Read and check the zip, in this order: the file, the zip, a policy member, the config (``config``
+    if given, else the zip's own), the weights."""
+    with open_archive(zip_path) as archive:
+        _check_policy_member(archive, zip_path)
+        data, source = _given_config(config, variant) or _own_config(archive, zip_path)
+        run_config, task, network = _check_config(data, source)
+        raw = _read_member(archive, POLICY_MEMBER, MAX_POLICY_BYTES, zip_path)
+    return SavedModel(run_config, source, task, network, _load_state(raw, zip_path))
