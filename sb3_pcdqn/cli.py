@@ -199,7 +199,7 @@ def _print_rates(rates: dict[str, float]) -> None:
 def _train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.config import default_grid, load_grid
+    from sb3_pcdqn.experiments.grid_file import default_grid, load_grid
     from sb3_pcdqn.experiments.runner import is_finished, run_one
 
     device, tensorboard_log = _training_options(args)
@@ -208,7 +208,7 @@ def _train(args: argparse.Namespace) -> int:
     else:
         grid = default_grid()
         if args.override:
-            from sb3_pcdqn.experiments.config import merge_fragments, parse_grid
+            from sb3_pcdqn.experiments.grid_file import merge_fragments, parse_grid
 
             data = merge_fragments({"name": "pcdqn"}, {}, "<defaults>", tuple(args.override))
             grid = parse_grid(data, source="<defaults>", default_name="pcdqn")
@@ -242,8 +242,8 @@ def _train(args: argparse.Namespace) -> int:
 def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.config import load_grid
     from sb3_pcdqn.experiments.grid import run_grid
+    from sb3_pcdqn.experiments.grid_file import load_grid
 
     device, tensorboard_log = _training_options(args)
     grid = load_grid(_config_path(args.config), overrides=tuple(args.override))

@@ -43,16 +43,12 @@ from sb3_pcdqn.envs.config import (
     ID_ENCODINGS,
     MinefieldConfig,
 )
-from sb3_pcdqn.experiments.config import (
-    ALGO_SCHEMA,
-    ENV_KNOBS,
-    LEARNERS,
-    TRAIN_SCHEMA,
-    ConfigError,
-    _dotted,
-    load_grid,
-)
-from sb3_pcdqn.experiments.tune import ALIASES, TUNE_KEYS, load_tune
+from sb3_pcdqn.errors import ConfigError
+from sb3_pcdqn.experiments.config import ENV_KNOBS, TRAIN_SCHEMA
+from sb3_pcdqn.experiments.grid_file import load_grid
+from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.experiments.tune_config import ALIASES, TUNE_KEYS, load_tune
+from sb3_pcdqn.experiments.yaml_reader import dotted
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE: dict[str, Any] = yaml.safe_load((ROOT / "sb3_pcdqn" / "grids" / "smoke.yaml").read_text())
@@ -262,7 +258,7 @@ def _allowed_blame(mutations: list[tuple[str, tuple[Any, ...], Any]]) -> set[str
     """The key-path prefixes an error may name after these mutations."""
     tops = {str(path[0]) for _, path, _ in mutations}
     # a key as the file holds it: written by safe_dump, read back (YAML folds some odd characters)
-    allowed = {_dotted((key,)) for _, path, _ in mutations for key in yaml.safe_load(yaml.safe_dump({path[0]: 0}))}
+    allowed = {dotted((key,)) for _, path, _ in mutations for key in yaml.safe_load(yaml.safe_dump({path[0]: 0}))}
     for top in tops:
         allowed |= RELATED_SECTIONS.get(top, set())
     return allowed
