@@ -13,7 +13,6 @@ The public names, all importable from here:
 """
 
 from sb3_pcdqn.dqn import PCDQN, DuelingDQNPolicy, PrioritizedReplayBuffer
-from sb3_pcdqn.errors import DivergenceError
 from sb3_pcdqn.envs import (
     MinefieldConfig,
     MinefieldParallelEnv,
@@ -24,6 +23,7 @@ from sb3_pcdqn.envs import (
     minefield_v0,
 )
 from sb3_pcdqn.envs.records import TrialRecord, finished_trials, outcome_rates
+from sb3_pcdqn.errors import DivergenceError
 from sb3_pcdqn.rollouts import run_trials
 
 __version__ = "0.1.0"

@@ -83,5 +83,5 @@ def test_train_never_empties_a_folder_that_is_not_a_run_folder(tmp_path: Path) -
 def test_a_failed_run_leaves_no_folder(tmp_path: Path) -> None:
     _grid(tmp_path / "grid.yaml", algo={"learning_rate": 1.0e30})
     failed = _run(["train", "grid.yaml", "--out", "run", "--no-progress"], tmp_path)
-    assert failed.returncode == 2 and "diverged" in failed.stderr
+    assert failed.returncode == 3 and "diverged" in failed.stderr  # DivergenceError's status
     assert not (tmp_path / "run").exists()

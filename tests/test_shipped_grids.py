@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from sb3_pcdqn.experiments.config import load_grid
-from sb3_pcdqn.experiments.tune import load_tune
+from sb3_pcdqn.experiments.grid_file import load_grid
+from sb3_pcdqn.experiments.tune_config import load_tune
 
 GRIDS = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids"
 

@@ -9,16 +9,15 @@ from __future__ import annotations
 
 import io
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from sb3_pcdqn.envs.core import OUTCOMES
+from sb3_pcdqn.envs.records import TrialRecord, finished_trials
 
 if TYPE_CHECKING:
-    from sb3_pcdqn.envs.records import TrialRecord
     from sb3_pcdqn.envs.sim import MinefieldSim
-    from sb3_pcdqn.envs.vec_env import MinefieldVecEnv
 
 _BACKGROUND = np.array([245, 245, 240], dtype=np.float64)
 _PHEROMONE = np.array([70, 120, 230], dtype=np.float64)
@@ -83,11 +82,23 @@ _GIF_BANNER = 14  # pixels of the caption above each frame
 _CRASHES = (OUTCOMES.index("hit_mine") + 1, OUTCOMES.index("collision") + 1)  # outcome codes marked x
 
 
+class FilmedEnv(Protocol):
+    """What :func:`trials_gif` steps: a VecEnv over a :class:`~sb3_pcdqn.envs.sim.MinefieldSim`
+    (:class:`~sb3_pcdqn.envs.vec_env.MinefieldVecEnv`, which draws through this module, is one)."""
+
+    sim: MinefieldSim
+    n_agents: int
+
+    def reset(self, seed: int | None = None) -> Any: ...
+
+    def step(self, actions: np.ndarray) -> Any: ...
+
+
 class _Film:
     """The frames of one world of a VecEnv: the field, the paths of its agents, a caption."""
 
-    def __init__(self, env: MinefieldVecEnv, world: int) -> None:
-        self.sim, self.world, S = env.sim, world, env.config.size
+    def __init__(self, env: FilmedEnv, world: int) -> None:
+        self.sim, self.world, S = env.sim, world, env.sim.config.size
         self.cell = c = max(2, min(_GIF_CELL, _GIF_MAX_SIDE // S))
         self.size = (S * c, S * c)
         self.max_frames = max(2, min(GIF_MAX_FRAMES, GIF_MAX_PIXELS // (S * c * (S * c + _GIF_BANNER))))
@@ -146,7 +157,7 @@ class _Film:
         return out.getvalue()
 
 
-def trials_gif(act: Callable[[np.ndarray], np.ndarray], env: MinefieldVecEnv, records: Sequence[TrialRecord],
+def trials_gif(act: Callable[[np.ndarray], np.ndarray], env: FilmedEnv, records: Sequence[TrialRecord],
                seed: int) -> tuple[bytes, list[dict[str, Any]]]:
     """An animated GIF of the first (up to :data:`GIF_TRIALS`) trials of one world among ``records``,
     replayed on ``env``; and the trials drawn to their end, ``{"trial", "world", "outcomes"}`` each, as
@@ -192,7 +203,8 @@ def trials_gif(act: Callable[[np.ndarray], np.ndarray], env: MinefieldVecEnv, re
         if not ended:
             film.draw(caption(), moved)
             continue
-        record, expected = infos[world * env.n_agents]["trial"], wanted[len(drawn)]
+        record = next(r for r in finished_trials(infos) if r.world == world)
+        expected = wanted[len(drawn)]
         if (record.index, record.outcomes) != (expected.index, expected.outcomes):
             raise RuntimeError(f"the GIF's replay of trial {expected.index} (world {world}) ended as trial "
                                f"{record.index} with outcomes {record.outcomes}, the rollout's with "

@@ -71,7 +71,8 @@ from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.files import write_atomic
 from sb3_pcdqn.experiments.learners import LEARNERS
 from sb3_pcdqn.experiments.runner import trials_csv
-from sb3_pcdqn.experiments.saved_model import POLICY_MEMBER, SavedModel, flat, read_config, read_model, show
+from sb3_pcdqn.experiments.saved_model import POLICY_MEMBER, SavedModel, read_config, read_model
+from sb3_pcdqn.experiments.yaml_reader import flat, show
 from sb3_pcdqn.rollouts import run_trials
 
 MAX_CELLS = 1 << 24

@@ -200,12 +200,14 @@ def _algo_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any,
     algo = _mapping(value, fail, path)
     out = {}
     for key, v in algo.items():
-        out[key] = _check_algo_value(key, v, fail, (*path, key), learner)
+        out[key] = check_algo_value(key, v, fail, (*path, key), learner)
     return out
 
 
-def _check_algo_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...],
-                      learner: str | None) -> Any:
+def check_algo_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...],
+                     learner: str | None) -> Any:
+    """``value`` of ``algo`` key ``key`` through its check (:data:`~.learners.ALGO_SCHEMA`); with a
+    ``learner``, the key must be one of its. ``fail(message, *path)`` makes the error."""
     if key not in ALGO_SCHEMA:
         raise fail(f"unknown algo key; known: {', '.join(ALGO_SCHEMA)}", *path)
     (check, text), learners = ALGO_SCHEMA[key]
@@ -220,11 +222,12 @@ def _check_algo_value(key: Any, value: Any, fail: Callable[..., ConfigError], pa
 def _train_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> dict[str, Any]:
     train = _mapping(value, fail, path)
     for key, v in train.items():
-        _check_train_value(key, v, fail, (*path, key))
+        check_train_value(key, v, fail, (*path, key))
     return dict(train)
 
 
-def _check_train_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> Any:
+def check_train_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> Any:
+    """``value`` of ``train`` key ``key`` through its check (:data:`~.config.TRAIN_SCHEMA`)."""
     if key not in TRAIN_SCHEMA:
         raise fail(f"unknown train key; known: {', '.join(TRAIN_SCHEMA)}", *path)
     check, text = TRAIN_SCHEMA[key]
@@ -286,9 +289,9 @@ def _grid_section(value: Any, fail: Callable[..., ConfigError], variants: dict[s
                 if section == "env":
                     _check_env_value(key, v, fail, (*path, i))
                 elif section == "algo":
-                    values[i] = _check_algo_value(key, v, fail, (*path, i), None)
+                    values[i] = check_algo_value(key, v, fail, (*path, i), None)
                 else:
-                    values[i] = _check_train_value(key, v, fail, (*path, i))
+                    values[i] = check_train_value(key, v, fail, (*path, i))
         axes[str(axis)] = list(values)
     return axes
 

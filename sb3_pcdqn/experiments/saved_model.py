@@ -29,26 +29,24 @@ import io
 import os
 import pickle
 import re
-import reprlib
 import stat
 import warnings
 import zipfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import torch as th
-import yaml
 
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.errors import ConfigError
-from sb3_pcdqn.experiments.config import TRAIN_SCHEMA, RunConfig, check_placement
-from sb3_pcdqn.experiments.grid_file import TOP_KEYS, load_grid
+from sb3_pcdqn.experiments.config import RunConfig, check_placement
+from sb3_pcdqn.experiments.grid_file import TOP_KEYS, check_algo_value, check_train_value, load_grid
 from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
 from sb3_pcdqn.experiments.runner import CONFIG_MEMBER
-from sb3_pcdqn.experiments.yaml_reader import check_nesting, compose_lines, dotted
+from sb3_pcdqn.experiments.yaml_reader import dotted, flat, parse_yaml, read_config_bytes, show, size_text
 
 FALLBACK_CONFIG = "config.yaml"
 """The run folder's config, read when the zip has no ``CONFIG_MEMBER`` (``sb3_pcdqn.yaml``)."""
@@ -65,28 +63,6 @@ _MANY_RUNS = 10**12  # runs of a grid counted no further
 
 _RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunConfig))
 _RUN_ONLY_KEYS = tuple(k for k in _RUN_KEYS if k not in TOP_KEYS)  # a mapping holding one is a run config
-
-_REPR = reprlib.Repr()
-_REPR.maxstring = _REPR.maxother = 60
-
-def flat(text: object, limit: int = 300) -> str:
-    """``text`` on one line: control characters and whitespace runs become one space, then cut to ``limit``."""
-    one = " ".join(re.sub(r"\x1b\[[0-9;]*m|[\x00-\x1f\x7f]", " ", str(text)).split())
-    return one if len(one) <= limit else one[: limit - 3] + "..."
-
-
-def show(value: Any) -> str:
-    """A short one-line repr of a value read from a file (bounded even for huge or self-referencing ones)."""
-    return flat(_REPR.repr(value), limit=120)
-
-
-def _size(n: int) -> str:
-    """A limit in words: ``1 GiB``, ``256 KiB`` (limits are powers of two)."""
-    for unit, shift in (("GiB", 30), ("MiB", 20), ("KiB", 10)):
-        if n >= 1 << shift:
-            return f"{n >> shift} {unit}"
-    return f"{n} bytes"
-
 
 # ---------------------------------------------------------------------------- the zip
 def _check_path(zip_path: Path) -> None:
@@ -129,7 +105,7 @@ def _read_member(archive: zipfile.ZipFile, name: str, limit: int, zip_path: Path
 
     def too_big(size: str) -> ValueError:
         return ValueError(f"{zip_path}: member {name!r} holds {size} bytes uncompressed, more than the "
-                          f"{_size(limit)} this reader accepts; the zip is damaged or not a model zip")
+                          f"{size_text(limit)} this reader accepts; the zip is damaged or not a model zip")
 
     if info.file_size > limit:
         raise too_big(str(info.file_size))
@@ -191,50 +167,11 @@ def _load_state(raw: bytes, zip_path: Path) -> dict[str, th.Tensor]:
     return dict(state)
 
 
-# ---------------------------------------------------------------------------- config texts
-def _read_config_file(path: Path) -> bytes:
-    """The bytes of a config file, refused unread if it is not a regular file or holds more than
-    ``MAX_CONFIG_BYTES`` (opened without blocking, so a FIFO put in its place cannot stall the reader)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such file") from None
-    except (OSError, ValueError) as e:  # ValueError: a NUL character in the name
-        raise ValueError(f"{path}: cannot be read ({getattr(e, 'strerror', None) or e})") from None
-    mode = os.fstat(fd).st_mode
-    if not stat.S_ISREG(mode):
-        os.close(fd)
-        if stat.S_ISDIR(mode):
-            raise ValueError(f"{path}: is a folder, not a config file")
-        raise ValueError(f"{path}: not a regular file, so not a config file")
-    with open(fd, "rb") as f:
-        try:
-            text = f.read(MAX_CONFIG_BYTES + 1)
-        except OSError as e:
-            raise ValueError(f"{path}: cannot be read ({e.strerror or e})") from None
-    if len(text) > MAX_CONFIG_BYTES:
-        raise ValueError(f"{path}: more than the {_size(MAX_CONFIG_BYTES)} a config file may take")
-    return text
-
-
-def _parse_yaml(text: bytes, source: str) -> Any:
-    """``text`` by ``yaml.safe_load``, after :mod:`.yaml_reader`'s checks (nesting, aliases, keys)."""
-    try:
-        stream = cast(str, text)  # PyYAML reads bytes as it reads text, detecting the encoding
-        check_nesting(stream, source)
-        compose_lines(stream, source)
-        return yaml.safe_load(text)
-    except ConfigError:
-        raise
-    except Exception as e:  # YAMLError, and ValueError (a bad date), RecursionError (deep nesting), ...
-        raise ValueError(f"{source}: not valid YAML ({flat(e)})") from None
-
-
 def _own_config(archive: zipfile.ZipFile, zip_path: Path) -> tuple[Any, str]:
     """The zip's own config as loaded, and where it comes from: its member, else ``config.yaml`` beside it."""
     if CONFIG_MEMBER in archive.namelist():
         source = f"{zip_path}:{CONFIG_MEMBER}"
-        return _parse_yaml(_read_member(archive, CONFIG_MEMBER, MAX_CONFIG_BYTES, zip_path), source), source
+        return parse_yaml(_read_member(archive, CONFIG_MEMBER, MAX_CONFIG_BYTES, zip_path), source), source
     fallback = zip_path.parent / FALLBACK_CONFIG
     if not fallback.is_file():
         raise ValueError(
@@ -244,7 +181,7 @@ def _own_config(archive: zipfile.ZipFile, zip_path: Path) -> tuple[Any, str]:
             f"{FALLBACK_CONFIG} or a grid file), put the run's {FALLBACK_CONFIG} beside it, or save with "
             "sb3_pcdqn.experiments.runner.save_model"
         )
-    return _parse_yaml(_read_config_file(fallback), str(fallback)), str(fallback)
+    return parse_yaml(read_config_bytes(fallback, MAX_CONFIG_BYTES), str(fallback)), str(fallback)
 
 
 # ---------------------------------------------------------------------------- a config given by path
@@ -257,7 +194,7 @@ def _given_config(path: str | os.PathLike[str] | None, variant: str | None) -> t
                              "(config=, --config FILE); no config was given")
         return None
     path = Path(path)
-    data = _parse_yaml(_read_config_file(path), str(path))
+    data = parse_yaml(read_config_bytes(path, MAX_CONFIG_BYTES), str(path))
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a config must be a mapping (a run's {FALLBACK_CONFIG} or a grid file), "
                          f"got {type(data).__name__}")
@@ -271,7 +208,7 @@ def _given_config(path: str | os.PathLike[str] | None, variant: str | None) -> t
     return _grid_run(path, data, variant)
 
 
-def _grid_size(data: dict[Any, Any]) -> int:
+def _gridsize_text(data: dict[Any, Any]) -> int:
     """How many runs a grid mapping (as safe-loaded) names, counted from its axes without expanding them."""
     grid = data.get("grid")
     axes: dict[Any, Any] = grid if isinstance(grid, dict) else {}
@@ -287,7 +224,7 @@ def _grid_size(data: dict[Any, Any]) -> int:
 
 def _grid_run(path: Path, data: dict[Any, Any], variant: str | None) -> tuple[dict[str, Any], str]:
     """The resolved run of the one cell ``variant`` names in the grid file ``path`` (``data``: its mapping)."""
-    size = _grid_size(data)
+    size = _gridsize_text(data)
     if size > MAX_GRID_RUNS:
         named = size if size < _MANY_RUNS else f"{_MANY_RUNS} or more"
         raise ValueError(f"{path}: the grid names {named} runs, more than the {MAX_GRID_RUNS} a grid file given as "
@@ -339,7 +276,7 @@ def _check_config(config: Any, source: str) -> tuple[dict[str, Any], MinefieldCo
     task = _task(config.get("env"), source)
     network = _network_kwargs(learner, config.get("algo"), source)
     for key, value in _section(config.get("train"), source, "train").items():
-        _check_value(key, value, source, "train", list(TRAIN_SCHEMA))
+        check_train_value(key, value, _fail(source), ("train", key))
     return config, task, network
 
 
@@ -351,20 +288,9 @@ def _section(value: Any, source: str, name: str) -> dict[Any, Any]:
     return value
 
 
-def _check_value(key: Any, value: Any, source: str, section: str, known: list[str], learner: str | None = None) -> Any:
-    """``value`` through its schema check (:data:`~sb3_pcdqn.experiments.config.TRAIN_SCHEMA` for ``train``,
-    else :data:`~sb3_pcdqn.experiments.learners.ALGO_SCHEMA`, whose keys apply to some learners only)."""
-    where = dotted((section, key))
-    if key not in known:
-        raise ConfigError(f"unknown key; known: {', '.join(known)}", source, where)
-    (check, text), learners = (TRAIN_SCHEMA[key], None) if section == "train" else ALGO_SCHEMA[key]
-    try:
-        checked = check(value)
-    except ValueError:
-        raise ConfigError(f"must be {text}, got {show(value)}", source, where) from None
-    if learners is not None and learner not in learners:
-        raise ConfigError(f"does not apply to learner {learner!r} (it applies to {', '.join(learners)})", source, where)
-    return checked
+def _fail(source: str) -> Callable[..., ConfigError]:
+    """The grid file's ``fail`` for a saved config: ``SOURCE: KEY.PATH: message`` (YAML lines are not kept)."""
+    return lambda message, *path: ConfigError(message, source, dotted(path) or None)
 
 
 def _task(env: Any, source: str) -> MinefieldConfig:
@@ -397,11 +323,16 @@ def _network_kwargs(learner: str, algo: Any, source: str) -> dict[str, Any]:
     policy_kwargs = _section(algo.get("policy_kwargs"), source, "algo.policy_kwargs")
     values: dict[str, Any] = {}
     network_keys = list(dict.fromkeys(key for other in LEARNERS.values() for key in other.network))
+    fail = _fail(source)
     for key, value in algo.items():
+        if key not in ALGO_SCHEMA and key != "policy_kwargs":
+            raise fail(f"unknown algo key; known: {', '.join([*ALGO_SCHEMA, 'policy_kwargs'])}", "algo", key)
         if key != "policy_kwargs":
-            values[key] = _check_value(key, value, source, "algo", [*ALGO_SCHEMA, "policy_kwargs"], learner)
+            values[key] = check_algo_value(key, value, fail, ("algo", key), learner)
     for key, value in policy_kwargs.items():
-        values[key] = _check_value(key, value, source, "algo.policy_kwargs", network_keys, learner)
+        if key not in network_keys:
+            raise fail(f"unknown network key; known: {', '.join(network_keys)}", "algo", "policy_kwargs", key)
+        values[key] = check_algo_value(key, value, fail, ("algo", "policy_kwargs", key), learner)
     return LEARNERS[learner].network_kwargs(values)
 
 

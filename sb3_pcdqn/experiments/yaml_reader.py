@@ -6,13 +6,21 @@ that is not a regular file or is larger than :data:`MAX_FILE_BYTES`, nesting dee
 :data:`MAX_DEPTH` levels, aliases that expand to more than :data:`MAX_VALUES` values, keys that are
 lists or mappings, duplicate keys and integers too long to read are refused. Every error is a
 :class:`~sb3_pcdqn.errors.ConfigError` naming the file and, where YAML gives one, the line.
+
+Configs that come from someone else's file (a saved model's) are read with :func:`read_config_bytes`
+(a size limit of the caller's, no blocking on a FIFO) and :func:`parse_yaml` (the same checks), and
+quoted in messages through :func:`flat` and :func:`show` (one line, control characters out, bounded).
 """
 
 from __future__ import annotations
 
+import os
+import re
+import reprlib
+import stat
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import yaml
 
@@ -157,3 +165,67 @@ def read_yaml(path: str | Path) -> tuple[Any, dict[tuple[Any, ...], int]]:
     except yaml.YAMLError as err:  # pragma: no cover - PyYAML's errors are marked or reader errors
         raise ConfigError(f"malformed YAML: {err}", source) from None
     return data, lines
+
+
+# ---------------------------------------------------------------------------- texts of untrusted files
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = 60
+
+
+def flat(text: object, limit: int = 300) -> str:
+    """``text`` on one line: control characters and whitespace runs become one space, then cut to ``limit``."""
+    one = " ".join(re.sub(r"\x1b\[[0-9;]*m|[\x00-\x1f\x7f]", " ", str(text)).split())
+    return one if len(one) <= limit else one[: limit - 3] + "..."
+
+
+def show(value: Any) -> str:
+    """A short one-line repr of a value read from a file (bounded even for huge or self-referencing ones)."""
+    return flat(_REPR.repr(value), limit=120)
+
+
+def size_text(n: int) -> str:
+    """A limit in words: ``1 GiB``, ``256 KiB`` (limits are powers of two)."""
+    for unit, shift in (("GiB", 30), ("MiB", 20), ("KiB", 10)):
+        if n >= 1 << shift:
+            return f"{n >> shift} {unit}"
+    return f"{n} bytes"
+
+
+def read_config_bytes(path: Path, limit: int) -> bytes:
+    """The bytes of a config file, refused unread if it is not a regular file or holds more than ``limit``
+    bytes (opened without blocking, so a FIFO put in its place cannot stall the reader). Errors are
+    one-line ``ValueError`` s naming the file (a missing one: ``FileNotFoundError``)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such file") from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL character in the name
+        raise ValueError(f"{path}: cannot be read ({getattr(e, 'strerror', None) or e})") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        if stat.S_ISDIR(mode):
+            raise ValueError(f"{path}: is a folder, not a config file")
+        raise ValueError(f"{path}: not a regular file, so not a config file")
+    with open(fd, "rb") as f:
+        try:
+            text = f.read(limit + 1)
+        except OSError as e:
+            raise ValueError(f"{path}: cannot be read ({e.strerror or e})") from None
+    if len(text) > limit:
+        raise ValueError(f"{path}: more than the {size_text(limit)} a config file may take")
+    return text
+
+
+def parse_yaml(text: bytes, source: str) -> Any:
+    """``text`` by ``yaml.safe_load``, after this module's checks (nesting, aliases, keys); a bad document is a
+    one-line ``ValueError`` (or :class:`~sb3_pcdqn.errors.ConfigError`) naming ``source``."""
+    try:
+        stream = cast(str, text)  # PyYAML reads bytes as it reads text, detecting the encoding
+        check_nesting(stream, source)
+        compose_lines(stream, source)
+        return yaml.safe_load(text)
+    except ConfigError:
+        raise
+    except Exception as e:  # YAMLError, and ValueError (a bad date), RecursionError (deep nesting), ...
+        raise ValueError(f"{source}: not valid YAML ({flat(e)})") from None
