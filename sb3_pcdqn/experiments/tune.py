@@ -41,10 +41,10 @@ from typing import Any
 
 import numpy as np
 import optuna
-from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_pcdqn.envs.records import finished_trials
-from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, SurplusTrial, TuneError
+from sb3_pcdqn.dqn.trials import TrialRecorder
+from sb3_pcdqn.envs.records import finished_trials, outcome_rates
+from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, StorageError, SurplusTrial, TuneError
 from sb3_pcdqn.experiments.files import remove_temporaries
 from sb3_pcdqn.experiments.runner import build_model
 from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_for
@@ -56,22 +56,20 @@ MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget
 
 
 # --------------------------------------------------------------------------- the objective
-class _IntervalReporter(BaseCallback):
+class _IntervalReporter(TrialRecorder):
     """Reports each interval's success to the Optuna trial and stops training when it is pruned."""
 
-    def __init__(self, trial: optuna.Trial, interval: int, n_agents: int, step0: int) -> None:
+    def __init__(self, trial: optuna.Trial, interval: int, step0: int) -> None:
         super().__init__()
-        self.trial, self.interval, self.n_agents, self.step0 = trial, interval, n_agents, step0
-        self.arrived: list[int] = []
+        self.trial, self.interval, self.step0 = trial, interval, step0
         self.pruned = False
 
     def _on_step(self) -> bool:
         for record in finished_trials(self.locals["infos"]):
-            self.arrived.append(record.arrived)
-            if len(self.arrived) % self.interval == 0:
-                k = len(self.arrived) // self.interval
-                window = self.arrived[-self.interval:]
-                self.trial.report(sum(window) / (self.interval * self.n_agents), self.step0 + k - 1)
+            self.records.append(record)
+            if len(self.records) % self.interval == 0:
+                k = len(self.records) // self.interval
+                self.trial.report(outcome_rates(self.records[-self.interval:])["arrived"], self.step0 + k - 1)
                 if self.trial.should_prune():
                     self.pruned = True
                     return False
@@ -91,16 +89,15 @@ def _objective(tune: TuneConfig, budget: int) -> Any:
 
             env = make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=seed, **run.env)
             model = build_model(run, env)
-            reporter = _IntervalReporter(trial, run.train.interval, run.env["n_agents"], i * n_intervals)
+            reporter = _IntervalReporter(trial, run.train.interval, i * n_intervals)
             try:
                 model.learn(total_trials=run.train.trials, callback=reporter)  # type: ignore[call-arg]
             except DivergenceError as err:  # the trial ends FAIL (caught by the worker), never a best value
                 trial.set_user_attr("diverged", f"seed {seed}: {err}")
                 raise DivergenceError(f"trial {trial.number}, seed {seed}: {err}") from None
             if reporter.pruned:
-                raise optuna.TrialPruned(f"pruned at interval {len(reporter.arrived) // run.train.interval}")
-            last = reporter.arrived[: run.train.trials][-tune.objective_trials:]
-            scores.append(sum(last) / (len(last) * run.env["n_agents"]))
+                raise optuna.TrialPruned(f"pruned at interval {len(reporter.records) // run.train.interval}")
+            scores.append(outcome_rates(reporter.records[: run.train.trials][-tune.objective_trials:])["arrived"])
         return float(np.mean(scores))
 
     return objective
@@ -171,7 +168,7 @@ def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0,
         return _work(study, _objective(tune, budget), budget, progress)
     except sqlalchemy.exc.SQLAlchemyError as err:  # e.g. the disk under an embedded study.db is full
         reason = str(getattr(err, "orig", None) or err).splitlines()[0]
-        raise TuneError(f"storage {hide_password(storage)}: {type(err).__name__}: {reason}") from None
+        raise StorageError(f"storage {hide_password(storage)}: {type(err).__name__}: {reason}") from None
 
 
 def _work(study: optuna.Study, objective: Any, budget: int, progress: bool = False) -> int:
@@ -246,7 +243,7 @@ def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, job
             _run_workers(jobs, str(tune_path), url, name, n_trials, progress)
         study = optuna.load_study(study_name=name, storage=storage_for(url))
         with contextlib.nullcontext() if storage is None else brief_lock(out):
-            return write_outputs(study, tune, out, url)
+            return write_outputs(study, out, url)
 
 
 def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, progress: bool = False) -> None:

@@ -19,10 +19,9 @@ import yaml
 
 from sb3_pcdqn.experiments.files import write_atomic
 from sb3_pcdqn.experiments.storage import hide_password
-from sb3_pcdqn.experiments.tune_config import TuneConfig
 
 
-def write_outputs(study: optuna.Study, tune: TuneConfig, out: Path, url: str) -> dict[str, Any]:
+def write_outputs(study: optuna.Study, out: Path, url: str) -> dict[str, Any]:
     """trials.csv, best.yaml and the two PNGs; returns their paths and the best value."""
     import pandas as pd
 
