@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 from typing import Any
 
 import yaml
-from cli_helpers import CLI
+from cli_helpers import run_cli
 
 SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 
@@ -23,22 +22,18 @@ def _grid(path: Path, **changes: Any) -> Path:
     return path
 
 
-def _run(args: list[Any], cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(CLI + [str(a) for a in args], cwd=cwd, capture_output=True, text=True, timeout=300)
-
-
 def _snapshot(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def test_an_edited_grid_refuses_to_reuse_finished_runs_made_with_another_config(tmp_path: Path) -> None:
     _grid(tmp_path / "grid.yaml")
-    first = _run(["grid", "grid.yaml", "--out", "out", "--no-progress"], tmp_path)
+    first = run_cli(["grid", "grid.yaml", "--out", "out", "--no-progress"], tmp_path)
     assert first.returncode == 0, first.stderr
     before = _snapshot(tmp_path / "out" / "runs")
 
     _grid(tmp_path / "grid.yaml", env={"max_steps": 25})  # same run ids, another config
-    again = _run(["grid", "grid.yaml", "--out", "out", "--no-progress"], tmp_path)
+    again = run_cli(["grid", "grid.yaml", "--out", "out", "--no-progress"], tmp_path)
     assert again.returncode == 2
     lines = again.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in again.stderr
@@ -47,19 +42,19 @@ def test_an_edited_grid_refuses_to_reuse_finished_runs_made_with_another_config(
     assert _snapshot(tmp_path / "out" / "runs") == before  # nothing was run or removed
 
     _grid(tmp_path / "grid.yaml")  # back to the grid the runs were made with: they are reused
-    back = _run(["grid", "grid.yaml", "--out", "out", "--no-progress"], tmp_path)
+    back = run_cli(["grid", "grid.yaml", "--out", "out", "--no-progress"], tmp_path)
     assert back.returncode == 0, back.stderr
     assert "0 runs done, 1 already finished, 0 failed" in back.stdout
 
 
 def test_grid_notes_finished_runs_it_does_not_list(tmp_path: Path) -> None:
     _grid(tmp_path / "two.yaml", grid={"seed": [0, 1]})
-    assert _run(["grid", "two.yaml", "--out", "out", "--no-progress"], tmp_path).returncode == 0
+    assert run_cli(["grid", "two.yaml", "--out", "out", "--no-progress"], tmp_path).returncode == 0
     _grid(tmp_path / "one.yaml")  # the same grid with one seed fewer
-    fewer = _run(["grid", "one.yaml", "--out", "out", "--no-progress"], tmp_path)
+    fewer = run_cli(["grid", "one.yaml", "--out", "out", "--no-progress"], tmp_path)
     assert fewer.returncode == 0, fewer.stderr
     assert "holds 1 finished runs that this grid does not list (e.g. pcdqn__seed=1)" in fewer.stderr
-    again = _run(["grid", "two.yaml", "--out", "out", "--no-progress"], tmp_path)
+    again = run_cli(["grid", "two.yaml", "--out", "out", "--no-progress"], tmp_path)
     assert "does not list" not in again.stderr
 
 
@@ -68,7 +63,7 @@ def test_train_never_empties_a_folder_that_is_not_a_run_folder(tmp_path: Path) -
     precious = tmp_path / "thesis"
     precious.mkdir()
     (precious / "chapter1.tex").write_text("months of work\n")
-    refused = _run(["train", "grid.yaml", "--out", precious, "--no-progress", "--force"], tmp_path)
+    refused = run_cli(["train", "grid.yaml", "--out", precious, "--no-progress", "--force"], tmp_path)
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines()[-1] == (
         f"sb3-pcdqn train: error: {precious} is not a run folder (it holds 'chapter1.tex' and no config.yaml); "
@@ -76,12 +71,12 @@ def test_train_never_empties_a_folder_that_is_not_a_run_folder(tmp_path: Path) -
     assert _snapshot(precious) == {"chapter1.tex": b"months of work\n"}
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert _run(["train", "grid.yaml", "--out", empty, "--no-progress"], tmp_path).returncode == 0
+    assert run_cli(["train", "grid.yaml", "--out", empty, "--no-progress"], tmp_path).returncode == 0
     assert (empty / "DONE").is_file()
 
 
 def test_a_failed_run_leaves_no_folder(tmp_path: Path) -> None:
     _grid(tmp_path / "grid.yaml", algo={"learning_rate": 1.0e30})
-    failed = _run(["train", "grid.yaml", "--out", "run", "--no-progress"], tmp_path)
+    failed = run_cli(["train", "grid.yaml", "--out", "run", "--no-progress"], tmp_path)
     assert failed.returncode == 3 and "diverged" in failed.stderr  # DivergenceError's status
     assert not (tmp_path / "run").exists()

@@ -32,7 +32,7 @@ from typing import Any
 import optuna
 import pytest
 import yaml
-from cli_helpers import CLI, run_cases
+from cli_helpers import run_cases, run_cli, start_cli
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DEFAULT_POSTGRES = "postgresql://sb3pcdqn:sb3pcdqn@127.0.0.1:5432/postgres"
@@ -69,15 +69,6 @@ def _tune_data(**changes: Any) -> dict[str, Any]:
 def _write_tune(path: Path, **changes: Any) -> Path:
     path.write_text(yaml.safe_dump(_tune_data(**changes), sort_keys=False))
     return path
-
-
-def _run(args: list[Any], cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(CLI + [str(a) for a in args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
-
-
-def _popen(args: list[Any], cwd: Path) -> subprocess.Popen[str]:
-    return subprocess.Popen(CLI + [str(a) for a in args], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
 
 
 def _kill(proc: subprocess.Popen[str]) -> None:
@@ -206,7 +197,7 @@ def test_two_postgres_workers_share_one_study_and_run_exactly_the_budget(tmp_pat
         with gate.connect() as conn:
             held = conn.begin()
             conn.execute(sa.text("CREATE TYPE studydirection AS ENUM ('gate')"))
-            procs = [_popen([*args[:2], "--out", f"out{i}", *args[2:]], tmp_path) for i in (0, 1)]
+            procs = [start_cli([*args[:2], "--out", f"out{i}", *args[2:]], tmp_path, text=True) for i in (0, 1)]
             _wait_until_blocked(postgres_url, procs, count=2, timeout=30)
             held.rollback()
         results = [proc.communicate(timeout=240) for proc in procs]
@@ -242,7 +233,7 @@ def test_killed_postgres_worker_trial_is_failed_by_heartbeat_and_retried(tmp_pat
                        grid={"seed": [0]}, tune={"pruner": "none", "heartbeat_s": 1})
     common = ["--trials", 2, "--storage", postgres_url, "--study", "s"]
     storage = _storage(postgres_url)  # creates the schema first, so that it is not raced with the worker
-    first = _popen(["tune", tune.name, "--out", "out1", *common], tmp_path)
+    first = start_cli(["tune", tune.name, "--out", "out1", *common], tmp_path, text=True)
     try:
         running = None
         deadline = time.monotonic() + 90
@@ -262,7 +253,7 @@ def test_killed_postgres_worker_trial_is_failed_by_heartbeat_and_retried(tmp_pat
         killed = running.number
         assert {t.number: t.state for t in _trials(storage, "s")}[killed] == State.RUNNING  # nobody failed it yet
 
-        second = _run(["tune", tune.name, "--out", "out2", *common], tmp_path)
+        second = run_cli(["tune", tune.name, "--out", "out2", *common], tmp_path)
         assert second.returncode == 0, second.stderr
         trials = {t.number: t for t in _trials(storage, "s")}
     finally:
@@ -298,8 +289,8 @@ def test_bad_storage_url_exits_2_with_one_line_and_writes_nothing(tmp_path: Path
     before = _snapshot(tmp_path)
     urls = {"refused": refused, "no_dialect": "notadialect://x"}
     with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {case: pool.submit(_run, ["tune", tune.name, "--out", f"out_{case}", "--trials", 2, "--storage", url],
-                                     tmp_path) for case, url in urls.items()}
+        futures = {case: pool.submit(run_cli, ["tune", tune.name, "--out", f"out_{case}", "--trials", 2,
+                                               "--storage", url], tmp_path) for case, url in urls.items()}
         results = {case: future.result() for case, future in futures.items()}
     for case, proc in results.items():
         assert proc.returncode == 2, (case, proc.returncode, proc.stderr)
@@ -317,7 +308,7 @@ def test_sqlite_tune_end_to_end_outputs_feed_train_and_include(tmp_path: Path) -
 
     tune = _write_tune(tmp_path / "tiny.yaml", tune={"pruner": "none"})  # every trial trains fully: 3 trials
     out = tmp_path / "out"
-    proc = _run(["tune", tune.name, "--out", "out", "--trials", 3], tmp_path)
+    proc = run_cli(["tune", tune.name, "--out", "out", "--trials", 3], tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (out / "study.db").is_file()
     assert f"optuna-dashboard sqlite:///{(out / 'study.db').resolve()}" in proc.stdout
@@ -358,7 +349,7 @@ def test_sqlite_tune_end_to_end_outputs_feed_train_and_include(tmp_path: Path) -
     # best.yaml laid over a grid file with train --override ...
     grid = tmp_path / "grid.yaml"
     grid.write_text(yaml.safe_dump(_tune_data(tune=None, grid={"seed": [0]}), sort_keys=False))
-    trained = _run(["train", grid.name, "--override", "out/best.yaml", "--trials", 20, "--out", "run",
+    trained = run_cli(["train", grid.name, "--override", "out/best.yaml", "--trials", 20, "--out", "run",
                     "--no-progress"], tmp_path)
     assert trained.returncode == 0, trained.stderr
     env = yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())["env"]
@@ -377,7 +368,7 @@ def test_sqlite_tune_end_to_end_outputs_feed_train_and_include(tmp_path: Path) -
         assert math.isclose(env[knob], value, rel_tol=1e-12), (knob, env[knob], value)
 
     # the same command again: the study resumes, already holds its 3 COMPLETE trials, and runs none
-    again = _run(["tune", tune.name, "--out", "out", "--trials", 3], tmp_path)
+    again = run_cli(["tune", tune.name, "--out", "out", "--trials", 3], tmp_path)
     assert again.returncode == 0, again.stderr
     assert "out: 3 COMPLETE trials" in again.stdout
     _, rows_again = _read_trials(out / "trials.csv")
@@ -405,7 +396,7 @@ def test_median_pruner_prunes_a_trial_that_cannot_succeed(tmp_path: Path) -> Non
                        grid={"seed": [0]}, search={"env.max_steps": {"choices": [2, 40]}},
                        tune={"sampler": "random", "pruner": "median", "seed": 0, "startup_trials": 1,
                              "objective_trials": 20, "heartbeat_s": 1})
-    proc = _run(["tune", tune.name, "--out", "out", "--trials", 2], tmp_path)
+    proc = run_cli(["tune", tune.name, "--out", "out", "--trials", 2], tmp_path)
     assert proc.returncode == 0, proc.stderr
     _, rows = _read_trials(tmp_path / "out" / "trials.csv")
     pruned = [r for r in rows if r["state"] == "PRUNED"]
@@ -458,7 +449,7 @@ def _bad_tune_run(case: str, root: Path) -> tuple[subprocess.CompletedProcess[st
     cwd.mkdir()
     _write_tune(cwd / "bad.yaml", **changes)
     before = _snapshot(cwd)
-    proc = _run(["tune", "bad.yaml", "--out", "out", *extra], cwd, timeout=120)
+    proc = run_cli(["tune", "bad.yaml", "--out", "out", *extra], cwd, timeout=120)
     return proc, before, _snapshot(cwd)
 
 
@@ -495,7 +486,7 @@ def test_a_diverging_trial_is_failed_and_never_the_best(tmp_path: Path) -> None:
     search = {"algo.learning_rate": {"choices": [1.0e30, 1.0e-3]}}
     tune = _write_tune(tmp_path / "div.yaml", grid={"seed": [0]}, search=search,
                        tune={"pruner": "none", "sampler": "random", "seed": 0})  # draws 1e-3, 1e30, 1e-3
-    proc = _run(["tune", tune.name, "--out", "out", "--trials", 2], tmp_path)
+    proc = run_cli(["tune", tune.name, "--out", "out", "--trials", 2], tmp_path)
     assert proc.returncode == 0, proc.stderr
     _, rows = _read_trials(tmp_path / "out" / "trials.csv")
     failed = [r for r in rows if r["state"] == "FAIL"]
@@ -510,7 +501,7 @@ def test_a_study_whose_trials_all_diverge_stops_with_one_line(tmp_path: Path, jo
     """With two worker processes the first one's error is the parent's one line."""
     tune = _write_tune(tmp_path / "div.yaml", grid={"seed": [0]}, search={"algo.learning_rate": {"choices": [1.0e30]}},
                        tune={"pruner": "none"})
-    proc = _run(["tune", tune.name, "--out", "out", "--trials", 1, "--jobs", jobs], tmp_path)
+    proc = run_cli(["tune", tune.name, "--out", "out", "--trials", 1, "--jobs", jobs], tmp_path)
     assert proc.returncode == 2
     line = _one_error_line(proc)
     assert "10 trials of the study diverged" in line and "non-finite loss" in line and "search" in line, line
@@ -533,9 +524,9 @@ def test_two_workers_and_a_resumed_study_never_propose_the_same_point(tmp_path: 
     """One seed for every worker made each proposal twice (random sampler, TPE's startup trials)."""
     tune = _write_tune(tmp_path / "par.yaml", grid={"seed": [0]}, train={"trials": 40, "interval": 20},
                        tune={"pruner": "none", "sampler": "random", "objective_trials": 20})
-    proc = _run(["tune", tune.name, "--out", "out", "--trials", 4, "--jobs", 2], tmp_path)
+    proc = run_cli(["tune", tune.name, "--out", "out", "--trials", 4, "--jobs", 2], tmp_path)
     assert proc.returncode == 0, proc.stderr
-    resumed = _run(["tune", tune.name, "--out", "out", "--trials", 6], tmp_path)  # two more, one worker
+    resumed = run_cli(["tune", tune.name, "--out", "out", "--trials", 6], tmp_path)  # two more, one worker
     assert resumed.returncode == 0, resumed.stderr
     _, rows = _read_trials(tmp_path / "out" / "trials.csv")
     points = [tuple(v for k, v in r.items() if k.startswith("params_")) for r in rows if r["state"] == "COMPLETE"]
@@ -547,7 +538,7 @@ def test_one_worker_on_a_new_study_proposes_the_same_points_every_time(tmp_path:
                        tune={"pruner": "none", "sampler": "random", "objective_trials": 20})
     tables = []
     for out in ("a", "b"):
-        proc = _run(["tune", tune.name, "--out", out, "--trials", 2], tmp_path)
+        proc = run_cli(["tune", tune.name, "--out", out, "--trials", 2], tmp_path)
         assert proc.returncode == 0, proc.stderr
         _, rows = _read_trials(tmp_path / out / "trials.csv")
         tables.append([{k: v for k, v in r.items() if k != "duration_s"} for r in rows])
