@@ -1,0 +1,131 @@
+"""The learner registry: every learner is one entry, and config validation, the runner, ``evaluate`` and
+the benchmarks all read it (sb3_pcdqn/experiments/learners.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from stable_baselines3 import DQN
+
+from sb3_pcdqn.baselines import TrialDQN
+from sb3_pcdqn.dqn.policies import DEFAULT_NET_ARCH
+from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+from sb3_pcdqn.errors import ConfigError
+from sb3_pcdqn.experiments.checks import integer
+from sb3_pcdqn.experiments.evaluate import evaluate, load_policy
+from sb3_pcdqn.experiments.grid_file import parse_grid
+from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, DQN_KEYS, LEARNERS, Learner, register
+from sb3_pcdqn.experiments.runner import run_one
+
+TASK: dict[str, Any] = {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20}
+DQN_DEFAULTS = {k: p.default for k, p in inspect.signature(DQN.__init__).parameters.items()}
+SMALL = {"learning_starts": 50, "buffer_size": 2000, "batch_size": 16, "net_arch": [16]}
+
+
+def _env() -> Any:
+    return make_minefield_vec_env(n_worlds=1, seed=0, **TASK)
+
+
+@pytest.mark.parametrize("name", list(LEARNERS))
+def test_each_learner_builds_its_class_and_policy(name: str) -> None:
+    learner = LEARNERS[name]
+    model = learner.build(SMALL, _env(), seed=3, device="cpu")
+    assert isinstance(model, learner.algorithm_class()) and isinstance(model.policy, learner.policy_class())
+    assert model.seed == 3 and model.policy_kwargs["net_arch"] == [16]
+    # its saved weights are recognised as its own, and no other learner claims them
+    state = model.policy.state_dict()
+    claims = [n for n, other in LEARNERS.items() if all(re.match(other.weights, k) for k in state)]
+    assert claims == [name]
+    # evaluate's network (from the config alone) has the same tensors, of the same shapes
+    policy = learner.build_policy(model.observation_space, model.action_space, learner.network_kwargs(SMALL))
+    assert {k: v.shape for k, v in policy.state_dict().items()} == {k: v.shape for k, v in state.items()}
+
+
+def test_network_defaults_fill_what_a_config_leaves_out() -> None:
+    assert LEARNERS["pcdqn"].network_kwargs({}) == {"net_arch": list(DEFAULT_NET_ARCH), "dueling": True,
+                                                   "dueling_net_arch": []}
+    assert LEARNERS["qrdqn"].network_kwargs({"net_arch": [8]}) == {"net_arch": [8], "n_quantiles": 50}
+    model = LEARNERS["qrdqn"].build({"learning_starts": 50, "buffer_size": 100}, _env(), seed=0, device="cpu")
+    assert {k: model.policy_kwargs[k] for k in ("net_arch", "n_quantiles")} == {"net_arch": [256], "n_quantiles": 50}
+    assert model.quantile_net.n_quantiles == 50  # sb3-contrib's own default is 200
+
+
+def test_baselines_take_pcdqns_defaults_for_what_they_share() -> None:
+    pcdqn = LEARNERS["pcdqn"].build({"buffer_size": 100}, _env(), seed=0, device="cpu")
+    for name in ("sb3_dqn", "qrdqn"):
+        model = LEARNERS[name].build({"buffer_size": 100}, _env(), seed=0, device="cpu")
+        for key in ("learning_starts", "batch_size", "gamma", "target_update_interval", "exploration_fraction",
+                    "exploration_final_eps", "max_grad_norm", "train_freq"):
+            assert getattr(model, key) == getattr(pcdqn, key), (name, key)
+        assert model.learning_rate == pcdqn.learning_rate
+
+
+def test_algo_schema_is_the_registry_by_key() -> None:
+    assert ALGO_SCHEMA["learning_rate"][1] == ("pcdqn", "sb3_dqn", "qrdqn")
+    assert ALGO_SCHEMA["n_steps"][1] == ("pcdqn", "sb3_dqn")
+    assert ALGO_SCHEMA["dueling"][1] == ("pcdqn",) and ALGO_SCHEMA["n_quantiles"][1] == ("qrdqn",)
+    assert set(ALGO_SCHEMA) == {k for learner in LEARNERS.values() for k in learner.keys}
+
+
+# --- adding a learner: one entry -------------------------------------------------------------------------
+#: a learner of a plugin: SB3's DQN with the trial budget, SB3's own defaults (not PCDQN's) and a [32]
+#: trunk. Nothing else in the package is edited for it.
+TINY_DQN = Learner(
+    name="tiny_dqn",
+    algorithm="sb3_pcdqn.baselines.dqn:TrialDQN",
+    policy="stable_baselines3.dqn.policies:DQNPolicy",
+    keys={**DQN_KEYS, "n_steps": integer(1, 1000)},
+    network={"net_arch": [32]},
+    policy_keys=("net_arch",),
+    weights=r"q_net(_target)?\.q_net\.\d",
+    description="a tiny_dqn network",
+)
+
+
+@pytest.fixture
+def tiny_dqn() -> Iterator[Learner]:
+    saved_learners, saved_keys = dict(LEARNERS), dict(ALGO_SCHEMA)
+    register(TINY_DQN)
+    yield TINY_DQN
+    LEARNERS.clear()
+    LEARNERS.update(saved_learners)
+    ALGO_SCHEMA.clear()
+    ALGO_SCHEMA.update(saved_keys)
+
+
+def _grid(learner: str, **algo: Any) -> dict[str, Any]:
+    return {"name": "plugin", "env": TASK, "algo": {"learning_starts": 50, "buffer_size": 2000, **algo},
+            "train": {"trials": 30, "interval": 10}, "variants": {"v": {"learner": learner}}}
+
+
+def test_a_registered_learner_is_validated_trained_and_evaluated(tiny_dqn: Learner, tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="does not apply to learner 'tiny_dqn'"):
+        parse_grid({**_grid("tiny_dqn"), "variants": {"v": {"learner": "tiny_dqn", "algo": {"dueling": True}}}})
+    with pytest.raises(ConfigError, match="must be one of pcdqn, sb3_dqn, qrdqn, tiny_dqn"):
+        parse_grid(_grid("tiny"))
+    run = parse_grid(_grid("tiny_dqn")).runs()[0]
+    assert run.learner == "tiny_dqn" and run.algo["net_arch"] == [32]  # its own default trunk
+    info = run_one(run, tmp_path / "run")
+    assert info["trials"] == 30 and (tmp_path / "run" / "DONE").is_file()
+    model = TrialDQN.load(tmp_path / "run" / "model.zip", device="cpu")
+    assert model.learning_rate == DQN_DEFAULTS["learning_rate"]  # SB3's default, not PCDQN's
+    # evaluate builds the [32] network from the zip's config and reads the weights into it
+    policy = load_policy(tmp_path / "run" / "model.zip", _env())
+    assert policy.q_net.q_net[0].out_features == 32
+    result = evaluate(tmp_path / "run" / "model.zip", trials=4, seed=0)
+    assert len(result["records"]) == 4 and math.isclose(sum(result["rates"].values()), 1.0)
+
+
+def test_register_refuses_a_taken_name_or_a_key_with_another_check(tiny_dqn: Learner) -> None:
+    with pytest.raises(ValueError, match="'tiny_dqn' is registered already"):
+        register(TINY_DQN)
+    clash = dataclasses.replace(TINY_DQN, name="other", keys={"gamma": integer(0, 1)})
+    with pytest.raises(ValueError, match="gamma"):
+        register(clash)
