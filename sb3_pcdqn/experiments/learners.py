@@ -3,7 +3,8 @@
 A grid's ``learner:`` names an entry of :data:`LEARNERS`. The entry answers everything the package
 asks of a learner:
 
-- config validation (:mod:`.config`, :mod:`.tune`, a saved model's config in :mod:`.evaluate`): the
+- config validation (grid files in :mod:`.grid_file` and :mod:`.config`, tune files in :mod:`.tune_config`,
+  a saved model's config in :mod:`.saved_model`): the
   ``algo`` keys it accepts, each with its check (:data:`ALGO_SCHEMA` is the view by key);
 - the runner and the benchmarks: :meth:`Learner.build`, the algorithm on a VecEnv;
 - ``evaluate``: :meth:`Learner.build_policy` (the network alone, from the config, no optimizer),
