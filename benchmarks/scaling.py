@@ -67,6 +67,10 @@ class Setup:
         return env
 
 
+#: the columns that name a case, first in the printed table and in the report
+CASE_COLUMNS = ("worlds", "agents", "slots", "size", "mines", "max_steps")
+
+
 def scale_field(size: int, worlds: int = 256, agents: int = 4) -> Setup:
     """``grids/scale.yaml``'s field of side ``size``: 15 mines and 30 steps per 16x16, scalar ids."""
     factor = size // 16
@@ -120,12 +124,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         f"env cost by scale, microseconds (median of {args.repeats} x {args.seconds:g} s, random actions, pheromone on)"
     )
     columns = (
-        "worlds",
-        "agents",
-        "slots",
-        "size",
-        "mines",
-        "max_steps",
+        *CASE_COLUMNS,
         "obs_dim",
         "us_per_step",
         "us_per_agent_step",
@@ -168,12 +167,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------------------ report
 SECTION_COLUMNS = (
-    "worlds",
-    "agents",
-    "slots",
-    "size",
-    "mines",
-    "max_steps",
+    *CASE_COLUMNS,
     "us_per_step",
     "us_per_agent_step",
     "us_per_active_agent_step",
