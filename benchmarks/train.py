@@ -81,8 +81,13 @@ def learners(settings: dict[str, Any], ablation: bool) -> list[Learner]:
         algo = {**settings, **flags, "net_arch": list(NET_ARCH)}
         return lambda env: LEARNERS["pcdqn"].build(algo, env, SEED, device="cpu")
 
-    common: dict[str, Any] = {"policy_kwargs": {"net_arch": list(NET_ARCH)}, "seed": SEED, "device": "cpu",
-                              "verbose": 0, **settings}
+    common: dict[str, Any] = {
+        "policy_kwargs": {"net_arch": list(NET_ARCH)},
+        "seed": SEED,
+        "device": "cpu",
+        "verbose": 0,
+        **settings,
+    }
     out = [Learner("pcdqn", pcdqn(FLAGS_ON)), Learner("sb3_dqn", lambda env: DQN("MlpPolicy", env, **common))]
     if ablation:
         out.append(Learner("pcdqn_flags_off", pcdqn(FLAGS_OFF)))
