@@ -208,7 +208,7 @@ def _given_config(path: str | os.PathLike[str] | None, variant: str | None) -> t
     return _grid_run(path, data, variant)
 
 
-def _gridsize_text(data: dict[Any, Any]) -> int:
+def _grid_size(data: dict[Any, Any]) -> int:
     """How many runs a grid mapping (as safe-loaded) names, counted from its axes without expanding them."""
     grid = data.get("grid")
     axes: dict[Any, Any] = grid if isinstance(grid, dict) else {}
@@ -224,7 +224,7 @@ def _gridsize_text(data: dict[Any, Any]) -> int:
 
 def _grid_run(path: Path, data: dict[Any, Any], variant: str | None) -> tuple[dict[str, Any], str]:
     """The resolved run of the one cell ``variant`` names in the grid file ``path`` (``data``: its mapping)."""
-    size = _gridsize_text(data)
+    size = _grid_size(data)
     if size > MAX_GRID_RUNS:
         named = size if size < _MANY_RUNS else f"{_MANY_RUNS} or more"
         raise ValueError(f"{path}: the grid names {named} runs, more than the {MAX_GRID_RUNS} a grid file given as "
