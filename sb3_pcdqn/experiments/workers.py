@@ -24,24 +24,25 @@ def folder_lock(out_dir: Path) -> Iterator[None]:
 
     ``grid`` holds it while it works on a folder, ``tune`` while it works with the embedded storage.
     """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / ".lock", "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise GridBusyError(f"another sb3-pcdqn process (grid or tune) is working on {out_dir}") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+    with _lock(out_dir, wait=False):
+        yield
 
 
 @contextmanager
 def brief_lock(out_dir: Path) -> Iterator[None]:
     """Wait for the folder lock (workers sharing a folder hold it only to write its shared files)."""
+    with _lock(out_dir, wait=True):
+        yield
+
+
+@contextmanager
+def _lock(out_dir: Path, wait: bool) -> Iterator[None]:
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / ".lock", "a+") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise GridBusyError(f"another sb3-pcdqn process (grid or tune) is working on {out_dir}") from None
         try:
             yield
         finally:
