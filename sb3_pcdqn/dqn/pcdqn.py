@@ -34,8 +34,9 @@ from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from torch.nn import functional as F
 
+from sb3_pcdqn.dqn.flat import FlatPolicy
+from sb3_pcdqn.dqn.functional import Batch, q_values, td_loss
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, sb3_n_step_warning_ignored
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
 from sb3_pcdqn.dqn.trials import Q_LIMIT, TrialBudgetMixin
@@ -175,45 +176,75 @@ class PCDQN(TrialBudgetMixin, DQN):
         self._explore_rng = np.random.default_rng(self.seed)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_explore_rng"]
+        return [*super()._excluded_save_params(), "_explore_rng", "_flat"]
 
     # ------------------------------------------------------------------ learning
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        out = super()._setup_learn(*args, **kwargs)
+        self._flat = FlatPolicy.bind(self.policy)  # every learn() rebinds: the modules may have been replaced
+        return out
+
+    def _flat_policy(self) -> FlatPolicy | None:
+        """The policy bound to flat buffers (bound on first use), or None where autograd trains it."""
+        if "_flat" not in self.__dict__:
+            self._flat = FlatPolicy.bind(self.policy)
+        return self._flat
+
+    def set_parameters(self, *args: Any, **kwargs: Any) -> None:
+        super().set_parameters(*args, **kwargs)
+        self.__dict__.pop("_flat", None)  # the optimizer's state was replaced: bind again on next use
+
+    def get_parameters(self) -> dict[str, dict]:
+        flat = self.__dict__.get("_flat")
+        if flat is not None:
+            flat.sync_optimizer()
+        return super().get_parameters()
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """Gradient steps of eq. 3-5 (module docstring): :func:`~sb3_pcdqn.dqn.functional.gradient_step`
+        on the flat-bound policy, or the same loss (:func:`~sb3_pcdqn.dqn.functional.td_loss`) by autograd."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         self.beta = self.beta_0 + (1.0 - self.beta_0) * (1.0 - self._current_progress_remaining)
-        losses: list[th.Tensor] = []
+        flat = self._flat_policy()
+        lr = float(self.policy.optimizer.param_groups[0]["lr"])
+        losses: list[float] = []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=self.beta)
-            with th.no_grad():
-                q_next_target = self.q_net_target(data.next_observations)
-                if self.double_q:  # double DQN: the online network picks a*, the target network values it
-                    best = self.q_net(data.next_observations).argmax(dim=1, keepdim=True)
-                    next_q = q_next_target.gather(1, best)
-                else:
-                    next_q = q_next_target.amax(dim=1, keepdim=True)
-                target = data.rewards + (1.0 - data.dones) * data.discounts * next_q
-            q_online = self.q_net(data.observations)
-            current = q_online.gather(1, data.actions.long())
-            td_error = target - current
-            loss = (data.weights * F.smooth_l1_loss(current, target, reduction="none")).mean()
-            value = loss.item()
+            batch = Batch(data.observations, data.actions, data.next_observations, data.rewards, data.dones,
+                          data.discounts, data.weights)
+            if flat is not None:
+                step = flat.step(Batch(*(t.unsqueeze(0) for t in batch)), lr, self.double_q, self.max_grad_norm)
+                value, td_error = float(step.loss.item()), step.td_error[0]
+            else:
+                value, td_error = self._autograd_step(batch)
+            losses.append(value)
             if not value <= Q_LIMIT:  # NaN fails this too
                 what = "non-finite loss" if not math.isfinite(value) else f"loss beyond {Q_LIMIT:g}"
                 raise DivergenceError(
-                    f"{what} ({value:.3g}) at gradient step {self._n_updates + len(losses) + 1} "
+                    f"{what} ({value:.3g}) at gradient step {self._n_updates + len(losses)} "
                     f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
                 )
+            self.replay_buffer.update_priorities(data.indices, td_error.cpu().numpy())
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", float(np.mean(losses)))
+        self.logger.record("train/beta", self.beta)
+
+    def _autograd_step(self, batch: Batch) -> tuple[float, th.Tensor]:
+        """The step for policies :class:`FlatPolicy` does not bind: the same loss, autograd and the optimizer."""
+        with th.no_grad():
+            next_target = self.q_net_target(batch.next_observations)
+            next_online = self.q_net(batch.next_observations) if self.double_q else None
+        current = self.q_net(batch.observations).gather(1, batch.actions.long())
+        loss, td_error, _ = td_loss(current, next_target, next_online, batch)
+        value = float(loss.item())
+        if value <= Q_LIMIT:
             self.policy.optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
             self.policy.optimizer.step()
-            self.replay_buffer.update_priorities(data.indices, td_error.detach().cpu().numpy())
-            losses.append(loss.detach())
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/loss", float(th.stack(losses).mean().item()))
-        self.logger.record("train/beta", self.beta)
+        return value, td_error.detach().reshape(-1)
 
     def predict(
         self,
@@ -236,9 +267,20 @@ class PCDQN(TrialBudgetMixin, DQN):
         randoms = self._explore_rng.integers(0, int(self.action_space.n), size=int(explore.sum()))
         if explore.all():
             return (randoms if vectorized else randoms.reshape(())), state
-        action, state = self.policy.predict(observation, state, episode_start, deterministic)
+        action = self._greedy(observation)
+        if action is None:
+            action, state = self.policy.predict(observation, state, episode_start, deterministic)
         if explore.any():
             flat = np.array(action).reshape(-1)
             flat[explore] = randoms
             action = flat.reshape(np.shape(action))
         return action, state
+
+    def _greedy(self, observation: Any) -> np.ndarray | None:
+        """argmax_a Q(s, a) for a (n, obs_dim) array through the flat-bound network (None: not bound)."""
+        flat = self.__dict__.get("_flat")
+        if flat is None or not isinstance(observation, np.ndarray) or observation.shape[1:] != (flat.layout.sizes[0],):
+            return None
+        with th.no_grad():
+            x = th.as_tensor(observation, device=self.device).float().unsqueeze(0)
+            return q_values(flat.layout, flat.online.views, x, flat.mixer)[0].argmax(dim=1).cpu().numpy()

@@ -21,6 +21,8 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.dqn.policies import DQNPolicy, QNetwork
 from torch import nn
 
+from sb3_pcdqn.dqn.functional import Layout
+
 DEFAULT_NET_ARCH = [256]
 
 
@@ -29,7 +31,9 @@ class DuelingHead(nn.Module):
 
     With no hidden stream layers (the default) the two output layers are stored as one
     ``Linear(trunk, 1 + n_actions)``: row 0 is V, rows 1.. are A. That is the same function with the
-    same parameters, evaluated in one matrix product instead of two.
+    same parameters, evaluated in one matrix product instead of two, and eq. 5 is then one more:
+    ``Q = (V, A) M`` with the (1 + n_actions) x n_actions matrix M of
+    :meth:`~sb3_pcdqn.dqn.functional.Layout.mixer` (the closed-form training step computes the same).
     """
 
     def __init__(self, features_dim: int, n_actions: int, net_arch: list[int], dueling_net_arch: list[int],
@@ -43,6 +47,7 @@ class DuelingHead(nn.Module):
             self.q = nn.Linear(trunk_dim, n_actions)
         elif self.fused:
             self.value_advantage = nn.Linear(trunk_dim, 1 + n_actions)
+            self.register_buffer("mixer", Layout((trunk_dim, 1 + n_actions), True).mixer(), persistent=False)
         else:
             self.value = nn.Sequential(*create_mlp(trunk_dim, 1, dueling_net_arch, activation_fn))
             self.advantage = nn.Sequential(*create_mlp(trunk_dim, n_actions, dueling_net_arch, activation_fn))
@@ -58,6 +63,8 @@ class DuelingHead(nn.Module):
     def forward(self, features: th.Tensor) -> th.Tensor:
         if not self.dueling:
             return self.q(self.trunk(features))
+        if self.fused:
+            return th.matmul(self.value_advantage(self.trunk(features)), self.mixer)  # eq. 5
         value, advantage = self.streams(features)
         return value + advantage - advantage.mean(dim=1, keepdim=True)  # eq. 5
 

@@ -1,0 +1,239 @@
+"""PCDQN's gradient step as functions of tensors, for one model or S models stacked along a first axis.
+
+``PCDQN.train`` and :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` (S seeds trained together) both run
+:func:`gradient_step`; the update rule (double/max target, importance-weighted Huber loss, clipping,
+Adam) exists once, here. Every tensor of a step has a leading model axis of size S (S = 1 for one
+PCDQN), and every operation acts on each model's slice alone, so a model's numbers do not depend on
+the other models in its stack.
+
+What a step computes (README, "PCDQN"; ``B`` rows per model, ``A`` actions):
+
+- the network of :class:`~sb3_pcdqn.dqn.policies.DuelingHead` with ReLU hidden layers and no stream
+  layers: ``h_0 = x``, ``h_i = relu(h_{i-1} W_i^T + b_i)``, ``out = h_L W^T + b``, and Q = ``out``
+  (``dueling=False``) or Q = ``out M`` with M the (1 + A) x A matrix of eq. 5, whose columns give
+  ``Q(s, a) = V(s) + A(s, a) - mean_a' A(s, a')`` from ``out = (V, A(s, .))``;
+- the target ``y = r + (1 - done) * discount * Q_target(s', a*)``, ``a*`` the online network's argmax
+  (``double_q``) or the target's;
+- the loss ``mean_b(w_b * Huber(y_b - Q(s_b, a_b)))`` (Huber with delta 1, as ``smooth_l1_loss``), its
+  gradient written out by hand (``dL/dQ(s_b, a_b) = w_b * clip(Q - y, -1, 1) / B``) and propagated
+  through the layers in closed form instead of by autograd: at these sizes a step is a few dozen small
+  operator calls, and the fixed cost of each is what a step spends;
+- gradient clipping to a total norm of ``max_grad_norm`` (over all of a model's parameters) and an Adam
+  step, each on one flat (S, n_parameters) buffer.
+
+The results equal autograd's and ``torch.optim.Adam``'s up to float rounding (``tests/test_functional.py``
+compares them); they are not bit-identical to the autograd path, whose operations are ordered otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import torch as th
+from torch.nn import functional as F
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Shape of a Q-network the closed-form step handles: ``hidden`` ReLU layers, then the head.
+
+    :param sizes: layer widths from the input to the head's output, e.g. ``(35, 256, 10)``.
+    :param dueling: the head's output is (V, A) mixed by eq. 5; otherwise it is Q.
+    """
+
+    sizes: tuple[int, ...]
+    dueling: bool
+
+    @property
+    def n_actions(self) -> int:
+        return self.sizes[-1] - 1 if self.dueling else self.sizes[-1]
+
+    @property
+    def shapes(self) -> list[tuple[int, ...]]:
+        """Parameter shapes in order: W_1, b_1, ..., W_head, b_head (as ``nn.Linear`` stores them)."""
+        out: list[tuple[int, ...]] = []
+        for fan_in, fan_out in zip(self.sizes[:-1], self.sizes[1:]):
+            out += [(fan_out, fan_in), (fan_out,)]
+        return out
+
+    @property
+    def n_parameters(self) -> int:
+        return sum(math.prod(shape) for shape in self.shapes)
+
+    def mixer(self, device: th.device | str = "cpu") -> th.Tensor | None:
+        """M of eq. 5, (1 + A, A): row 0 all ones, rows 1.. the identity minus 1/A (None without dueling)."""
+        if not self.dueling:
+            return None
+        A = self.n_actions
+        return th.cat([th.ones(1, A), th.eye(A) - 1.0 / A]).to(device)
+
+    def picker(self, device: th.device | str = "cpu") -> th.Tensor:
+        """Row a: the gradient of the head's output for a unit gradient on Q(s, a) (M^T, or the identity)."""
+        mixer = self.mixer(device)
+        return th.eye(self.n_actions, device=device) if mixer is None else mixer.T.contiguous()
+
+
+class FlatModels:
+    """S models' parameters (or their gradients, or an optimiser moment) in one (S, n) float32 buffer.
+
+    ``views[j]`` is parameter j of every model, shaped (S, *shape) and sharing the buffer's memory.
+    """
+
+    def __init__(self, layout: Layout, flat: th.Tensor) -> None:
+        if flat.dim() != 2 or flat.shape[1] != layout.n_parameters:
+            raise ValueError(f"flat must be (S, {layout.n_parameters}), got {tuple(flat.shape)}")
+        self.layout, self.flat = layout, flat
+        self.views: list[th.Tensor] = []
+        start = 0
+        for shape in layout.shapes:
+            size = math.prod(shape)
+            self.views.append(flat[:, start:start + size].view(flat.shape[0], *shape))
+            start += size
+
+    @classmethod
+    def zeros(cls, layout: Layout, n_models: int, device: th.device | str = "cpu") -> FlatModels:
+        return cls(layout, th.zeros(n_models, layout.n_parameters, device=device))
+
+
+class Batch(NamedTuple):
+    """A minibatch of every model, each (S, B, ...): what the replay buffers sampled."""
+
+    observations: th.Tensor
+    actions: th.Tensor  # int64, (S, B, 1)
+    next_observations: th.Tensor
+    rewards: th.Tensor  # (S, B, 1)
+    dones: th.Tensor
+    discounts: th.Tensor
+    weights: th.Tensor
+
+
+class Step(NamedTuple):
+    """What one gradient step reports per model: its loss (S,) and TD errors (S, B) (before the update)."""
+
+    loss: th.Tensor
+    td_error: th.Tensor
+
+
+def q_values(layout: Layout, params: Sequence[th.Tensor], x: th.Tensor, mixer: th.Tensor | None,
+             keep: list[th.Tensor] | None = None) -> th.Tensor:
+    """Q-values (S, B, A) of inputs ``x`` (S, B, in); ``keep`` collects each layer's input for the backward."""
+    h = x
+    last = len(params) // 2 - 1
+    for i in range(last + 1):
+        if keep is not None:
+            keep.append(h)
+        h = th.baddbmm(params[2 * i + 1].unsqueeze(1), h, params[2 * i].transpose(1, 2))
+        if i < last:
+            h = h.relu_()
+    return h if mixer is None else th.matmul(h, mixer)
+
+
+def td_loss(current: th.Tensor, next_target: th.Tensor, next_online: th.Tensor | None,
+            batch: Batch) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    """The loss of ``current`` = Q(s, a) (..., B, 1), per model; returns (loss, td_error, target).
+
+    ``next_online`` (the online network's Q(s', .)) picks a* for double DQN; None takes the target's max.
+    The target is a constant (no gradient flows through it). Shared by the closed-form and autograd paths.
+    """
+    with th.no_grad():
+        if next_online is not None:
+            next_q = next_target.gather(-1, next_online.argmax(dim=-1, keepdim=True))
+        else:
+            next_q = next_target.amax(dim=-1, keepdim=True)
+        target = batch.rewards + (1.0 - batch.dones) * batch.discounts * next_q
+    td_error = target - current
+    loss = (batch.weights * F.smooth_l1_loss(current, target, reduction="none")).mean(dim=(-2, -1))
+    return loss, td_error, target
+
+
+def loss_gradient(td_error: th.Tensor, weights: th.Tensor) -> th.Tensor:
+    """d loss / d Q(s_b, a_b) of :func:`td_loss`: ``w_b * clip(-td_b, -1, 1) / B``."""
+    return (-td_error).clamp_(-1.0, 1.0).mul_(weights).div_(td_error.shape[-2])
+
+
+def backward(params: Sequence[th.Tensor], inputs: Sequence[th.Tensor], grad_out: th.Tensor,
+             grads: Sequence[th.Tensor]) -> None:
+    """Write d loss / d params into ``grads`` (views of a flat buffer), given d loss / d head output.
+
+    ``inputs`` are the layer inputs :func:`q_values` kept (for the rows the loss saw); a hidden layer's
+    output is the next layer's input, so its ReLU mask is ``inputs[i + 1] > 0``.
+    """
+    g = grad_out
+    for i in range(len(params) // 2 - 1, -1, -1):
+        th.bmm(g.transpose(1, 2), inputs[i], out=grads[2 * i])
+        th.sum(g, dim=1, out=grads[2 * i + 1])
+        if i:
+            g = th.bmm(g, params[2 * i]).mul_(inputs[i] > 0)
+
+
+def clip_grad_norm(grads: th.Tensor, max_norm: float) -> th.Tensor:
+    """Scale each model's gradient (row of ``grads``, (S, n)) to a norm of at most ``max_norm``; returns the norms.
+
+    The coefficient is ``min(max_norm / (norm + 1e-6), 1)``, as in ``torch.nn.utils.clip_grad_norm_``.
+    """
+    norms = th.linalg.vector_norm(grads, dim=1)
+    grads.mul_(th.clamp(max_norm / (norms + 1e-6), max=1.0).unsqueeze(1))
+    return norms
+
+
+@dataclass
+class Adam:
+    """Adam (Kingma & Ba 2015, as ``torch.optim.Adam`` without weight decay) on flat (S, n) buffers.
+
+    ``steps`` counts each model's updates (they may differ when models stop at different times);
+    :meth:`step` takes each model's learning rate.
+    """
+
+    exp_avg: th.Tensor
+    exp_avg_sq: th.Tensor
+    steps: np.ndarray  # (S,) int64
+    betas: tuple[float, float] = (0.9, 0.999)
+    eps: float = 1e-8
+
+    @classmethod
+    def zeros_like(cls, flat: th.Tensor, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> Adam:
+        return cls(th.zeros_like(flat), th.zeros_like(flat), np.zeros(flat.shape[0], dtype=np.int64), betas, eps)
+
+    def step(self, params: th.Tensor, grads: th.Tensor, lr: np.ndarray) -> None:
+        """``params -= lr / (1 - b1^t) * m / (sqrt(v / (1 - b2^t)) + eps)`` for every model, in place."""
+        beta1, beta2 = self.betas
+        self.steps += 1
+        t = self.steps.astype(np.float64)
+        step_size = -np.asarray(lr, dtype=np.float64) / (1.0 - beta1 ** t)
+        correction = np.sqrt(1.0 - beta2 ** t)
+        column = (len(t), 1)
+        self.exp_avg.lerp_(grads, 1.0 - beta1)
+        self.exp_avg_sq.mul_(beta2).addcmul_(grads, grads, value=1.0 - beta2)
+        denom = self.exp_avg_sq.sqrt().div_(th.from_numpy(correction.astype(np.float32)).view(column)).add_(self.eps)
+        params.addcdiv_(self.exp_avg * th.from_numpy(step_size.astype(np.float32)).view(column), denom)
+
+
+def gradient_step(layout: Layout, online: FlatModels, target: FlatModels, grads: FlatModels, adam: Adam,
+                  batch: Batch, lr: np.ndarray, double_q: bool, max_grad_norm: float,
+                  mixer: th.Tensor | None, picker: th.Tensor) -> Step:
+    """One gradient step of every model on its own minibatch; updates ``online`` and ``adam`` in place.
+
+    ``mixer`` and ``picker`` are ``layout.mixer()`` and ``layout.picker()``, made once by the caller.
+    """
+    with th.no_grad():
+        B = batch.observations.shape[1]
+        next_target = q_values(layout, target.views, batch.next_observations, mixer)
+        inputs: list[th.Tensor] = []
+        if double_q:  # one pass of the online network over s and s' together
+            both = q_values(layout, online.views, th.cat([batch.observations, batch.next_observations], dim=1),
+                            mixer, inputs)
+            q, next_online = both[:, :B], both[:, B:]
+            inputs = [h[:, :B] for h in inputs]
+        else:
+            q, next_online = q_values(layout, online.views, batch.observations, mixer, inputs), None
+        current = q.gather(-1, batch.actions)
+        loss, td_error, _ = td_loss(current, next_target, next_online, batch)
+        grad_q = loss_gradient(td_error, batch.weights)
+        backward(online.views, inputs, grad_q * picker[batch.actions.squeeze(-1)], grads.views)
+        clip_grad_norm(grads.flat, max_grad_norm)
+        adam.step(online.flat, grads.flat, lr)
+    return Step(loss, td_error.squeeze(-1))
