@@ -35,9 +35,9 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
+from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, sb3_n_step_warning_ignored
 from sb3_pcdqn.dqn.flat import FlatPolicy
 from sb3_pcdqn.dqn.functional import Batch, q_values, td_loss
-from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, sb3_n_step_warning_ignored
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
 from sb3_pcdqn.dqn.trials import Q_LIMIT, TrialBudgetMixin
 from sb3_pcdqn.errors import DivergenceError
