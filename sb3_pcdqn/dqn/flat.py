@@ -72,18 +72,18 @@ class FlatPolicy:
         _flatten_into(list(policy.q_net_target.q_net.parameters()), self.target)
         optimizer = policy.optimizer
         group = optimizer.param_groups[0]
-        self.adam = Adam.zeros_like(self.online.flat, tuple(group["betas"]), float(group["eps"]))
+        self.adam = Adam(self.online.flat, self.grads.flat, tuple(group["betas"]), float(group["eps"]))
         moments = [FlatModels(layout, self.adam.exp_avg), FlatModels(layout, self.adam.exp_avg_sq)]
         state = [optimizer.state.get(p) for p in self.params]
         if all(state):
-            self.adam.steps[:] = int(float(state[0]["step"]))
+            self.adam.steps.fill_(float(state[0]["step"]))
             with th.no_grad():
                 for j, entry in enumerate(state):
                     moments[0].views[j][0].copy_(entry["exp_avg"])
                     moments[1].views[j][0].copy_(entry["exp_avg_sq"])
         for j, param in enumerate(self.params):
             optimizer.state[param] = {
-                "step": th.tensor(float(self.adam.steps[0])),
+                "step": th.tensor(float(self.adam.steps[0])),  # kept current by sync_optimizer
                 "exp_avg": moments[0].views[j][0],
                 "exp_avg_sq": moments[1].views[j][0],
             }
@@ -107,4 +107,4 @@ class FlatPolicy:
     def sync_optimizer(self) -> None:
         """Write Adam's step count into ``optimizer.state`` (its moments are views already)."""
         for param in self.params:
-            self.policy.optimizer.state[param]["step"] = th.tensor(float(self.adam.steps[0]))
+            self.policy.optimizer.state[param]["step"] = self.adam.steps[0].clone()

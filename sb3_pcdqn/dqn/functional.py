@@ -80,7 +80,8 @@ class Layout:
 class FlatModels:
     """S models' parameters (or their gradients, or an optimiser moment) in one (S, n) float32 buffer.
 
-    ``views[j]`` is parameter j of every model, shaped (S, *shape) and sharing the buffer's memory.
+    ``views[j]`` is parameter j of every model, shaped (S, *shape) and sharing the buffer's memory;
+    ``columns`` are the same views with each bias shaped (S, out, 1), as the feature-major products use it.
     """
 
     def __init__(self, layout: Layout, flat: th.Tensor) -> None:
@@ -93,6 +94,7 @@ class FlatModels:
             size = math.prod(shape)
             self.views.append(flat[:, start:start + size].view(flat.shape[0], *shape))
             start += size
+        self.columns = [v.unsqueeze(2) if v.dim() == 2 else v for v in self.views]
 
     @classmethod
     def zeros(cls, layout: Layout, n_models: int, device: th.device | str = "cpu") -> FlatModels:
@@ -120,16 +122,29 @@ class Step(NamedTuple):
 
 def q_values(layout: Layout, params: Sequence[th.Tensor], x: th.Tensor, mixer: th.Tensor | None,
              keep: list[th.Tensor] | None = None) -> th.Tensor:
-    """Q-values (S, B, A) of inputs ``x`` (S, B, in); ``keep`` collects each layer's input for the backward."""
-    h = x
+    """Q-values (S, B, A) of inputs ``x`` (S, B, in); ``keep`` collects each layer's input for the backward.
+
+    ``params`` are a :class:`FlatModels`' ``columns``. The layers run feature-major, ``h^T = W h^T + b``
+    on (S, features, B) activations (faster for the narrow head than the row-major product); the kept
+    inputs are in that layout. A 2-D ``x`` (B, in) is one model's rows (S = 1) and gives (B, A), by
+    row-major products (faster for a few rows).
+    """
     last = len(params) // 2 - 1
+    if x.dim() == 2:
+        h = x
+        for i in range(last + 1):
+            h = F.linear(h, params[2 * i][0], params[2 * i + 1][0, :, 0])
+            if i < last:
+                h = h.relu_()
+        return h if mixer is None else th.mm(h, mixer)
+    h = x.transpose(1, 2)
     for i in range(last + 1):
         if keep is not None:
             keep.append(h)
-        h = th.baddbmm(params[2 * i + 1].unsqueeze(1), h, params[2 * i].transpose(1, 2))
+        h = th.baddbmm(params[2 * i + 1], params[2 * i], h)
         if i < last:
             h = h.relu_()
-    return h if mixer is None else th.matmul(h, mixer)
+    return h.transpose(1, 2) if mixer is None else th.matmul(mixer.T, h).transpose(1, 2)
 
 
 def td_loss(current: th.Tensor, next_target: th.Tensor, next_online: th.Tensor | None,
@@ -144,7 +159,7 @@ def td_loss(current: th.Tensor, next_target: th.Tensor, next_online: th.Tensor |
             next_q = next_target.gather(-1, next_online.argmax(dim=-1, keepdim=True))
         else:
             next_q = next_target.amax(dim=-1, keepdim=True)
-        target = batch.rewards + (1.0 - batch.dones) * batch.discounts * next_q
+        target = th.addcmul(batch.rewards, (1.0 - batch.dones) * batch.discounts, next_q)
     td_error = target - current
     loss = (batch.weights * F.smooth_l1_loss(current, target, reduction="none")).mean(dim=(-2, -1))
     return loss, td_error, target
@@ -157,17 +172,22 @@ def loss_gradient(td_error: th.Tensor, weights: th.Tensor) -> th.Tensor:
 
 def backward(params: Sequence[th.Tensor], inputs: Sequence[th.Tensor], grad_out: th.Tensor,
              grads: Sequence[th.Tensor]) -> None:
-    """Write d loss / d params into ``grads`` (views of a flat buffer), given d loss / d head output.
+    """Write d loss / d params into ``grads`` (a :class:`FlatModels`' ``columns``), given d loss / d head output.
 
-    ``inputs`` are the layer inputs :func:`q_values` kept (for the rows the loss saw); a hidden layer's
-    output is the next layer's input, so its ReLU mask is ``inputs[i + 1] > 0``.
+    ``inputs`` are the layer inputs :func:`q_values` kept (feature-major, for the rows the loss saw); a
+    hidden layer's output is the next layer's input, so its ReLU mask is ``inputs[i + 1] > 0``.
     """
-    g = grad_out
+    g = grad_out.transpose(1, 2)
     for i in range(len(params) // 2 - 1, -1, -1):
-        th.bmm(g.transpose(1, 2), inputs[i], out=grads[2 * i])
-        th.sum(g, dim=1, out=grads[2 * i + 1])
+        th.bmm(g, inputs[i].transpose(1, 2), out=grads[2 * i])
+        th.sum(g, dim=2, keepdim=True, out=grads[2 * i + 1])
         if i:
-            g = th.bmm(g, params[2 * i]).mul_(inputs[i] > 0)
+            g = _relu_backward(th.bmm(params[2 * i].transpose(1, 2), g), inputs[i])
+
+
+def _relu_backward(grad: th.Tensor, output: th.Tensor) -> th.Tensor:
+    """``grad * (output > 0)`` in one kernel (the one autograd runs for ReLU; a compare and a multiply take 5x longer)."""
+    return th.ops.aten.threshold_backward(grad, output, 0.0)
 
 
 def clip_grad_norm(grads: th.Tensor, max_norm: float) -> th.Tensor:
@@ -176,40 +196,40 @@ def clip_grad_norm(grads: th.Tensor, max_norm: float) -> th.Tensor:
     The coefficient is ``min(max_norm / (norm + 1e-6), 1)``, as in ``torch.nn.utils.clip_grad_norm_``.
     """
     norms = th.linalg.vector_norm(grads, dim=1)
-    grads.mul_(th.clamp(max_norm / (norms + 1e-6), max=1.0).unsqueeze(1))
+    grads.mul_(th.clamp(max_norm / (norms + 1e-6), max=1.0).unsqueeze_(1))
     return norms
 
 
-@dataclass
 class Adam:
     """Adam (Kingma & Ba 2015, as ``torch.optim.Adam`` without weight decay) on flat (S, n) buffers.
 
-    ``steps`` counts each model's updates (they may differ when models stop at different times);
-    :meth:`step` takes each model's learning rate.
+    Each model (row) has its own step count and learning rate. The update is torch's fused CPU/GPU Adam
+    kernel (``torch.optim.Adam(fused=True)`` runs the same), one call for all the rows that share a
+    learning rate: ``m = b1 m + (1 - b1) g``, ``v = b2 v + (1 - b2) g^2``,
+    ``p -= lr / (1 - b1^t) * m / (sqrt(v / (1 - b2^t)) + eps)``, elementwise, so a row's result does not
+    depend on the others.
+
+    :param params: the (S, n) parameters it updates in place.
+    :param grads: the (S, n) buffer their gradients are written to.
     """
 
-    exp_avg: th.Tensor
-    exp_avg_sq: th.Tensor
-    steps: np.ndarray  # (S,) int64
-    betas: tuple[float, float] = (0.9, 0.999)
-    eps: float = 1e-8
+    def __init__(self, params: th.Tensor, grads: th.Tensor, betas: tuple[float, float] = (0.9, 0.999),
+                 eps: float = 1e-8) -> None:
+        self.params, self.grads = params, grads
+        self.exp_avg, self.exp_avg_sq = th.zeros_like(params), th.zeros_like(params)
+        self.steps = th.zeros(params.shape[0], dtype=th.float32, device=params.device)
+        self.betas, self.eps = (float(betas[0]), float(betas[1])), float(eps)
+        self._rows = [list(t.unbind(0)) for t in (params, grads, self.exp_avg, self.exp_avg_sq, self.steps)]
 
-    @classmethod
-    def zeros_like(cls, flat: th.Tensor, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> Adam:
-        return cls(th.zeros_like(flat), th.zeros_like(flat), np.zeros(flat.shape[0], dtype=np.int64), betas, eps)
-
-    def step(self, params: th.Tensor, grads: th.Tensor, lr: np.ndarray) -> None:
-        """``params -= lr / (1 - b1^t) * m / (sqrt(v / (1 - b2^t)) + eps)`` for every model, in place."""
-        beta1, beta2 = self.betas
-        self.steps += 1
-        t = self.steps.astype(np.float64)
-        step_size = -np.asarray(lr, dtype=np.float64) / (1.0 - beta1 ** t)
-        correction = np.sqrt(1.0 - beta2 ** t)
-        column = (len(t), 1)
-        self.exp_avg.lerp_(grads, 1.0 - beta1)
-        self.exp_avg_sq.mul_(beta2).addcmul_(grads, grads, value=1.0 - beta2)
-        denom = self.exp_avg_sq.sqrt().div_(th.from_numpy(correction.astype(np.float32)).view(column)).add_(self.eps)
-        params.addcdiv_(self.exp_avg * th.from_numpy(step_size.astype(np.float32)).view(column), denom)
+    def step(self, lr: np.ndarray) -> None:
+        """One update of every row; ``lr`` (S,) holds each row's learning rate."""
+        self.steps.add_(1.0)
+        rates = np.asarray(lr, dtype=np.float64)
+        for rate in np.unique(rates):
+            rows = range(len(rates)) if len(rates) == 1 or (rates == rate).all() else np.flatnonzero(rates == rate)
+            params, grads, exp_avg, exp_avg_sq, steps = ([part[i] for i in rows] for part in self._rows)
+            th._fused_adam_(params, grads, exp_avg, exp_avg_sq, [], steps, lr=float(rate), beta1=self.betas[0],
+                            beta2=self.betas[1], weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
 
 
 def gradient_step(layout: Layout, online: FlatModels, target: FlatModels, grads: FlatModels, adam: Adam,
@@ -217,23 +237,25 @@ def gradient_step(layout: Layout, online: FlatModels, target: FlatModels, grads:
                   mixer: th.Tensor | None, picker: th.Tensor) -> Step:
     """One gradient step of every model on its own minibatch; updates ``online`` and ``adam`` in place.
 
+    ``adam`` updates ``online.flat`` from ``grads.flat``.
+
     ``mixer`` and ``picker`` are ``layout.mixer()`` and ``layout.picker()``, made once by the caller.
     """
     with th.no_grad():
         B = batch.observations.shape[1]
-        next_target = q_values(layout, target.views, batch.next_observations, mixer)
+        next_target = q_values(layout, target.columns, batch.next_observations, mixer)
         inputs: list[th.Tensor] = []
         if double_q:  # one pass of the online network over s and s' together
-            both = q_values(layout, online.views, th.cat([batch.observations, batch.next_observations], dim=1),
+            both = q_values(layout, online.columns, th.cat([batch.observations, batch.next_observations], dim=1),
                             mixer, inputs)
             q, next_online = both[:, :B], both[:, B:]
-            inputs = [h[:, :B] for h in inputs]
+            inputs = [h[:, :, :B] for h in inputs]
         else:
-            q, next_online = q_values(layout, online.views, batch.observations, mixer, inputs), None
+            q, next_online = q_values(layout, online.columns, batch.observations, mixer, inputs), None
         current = q.gather(-1, batch.actions)
         loss, td_error, _ = td_loss(current, next_target, next_online, batch)
         grad_q = loss_gradient(td_error, batch.weights)
-        backward(online.views, inputs, grad_q * picker[batch.actions.squeeze(-1)], grads.views)
+        backward(online.columns, inputs, grad_q * picker[batch.actions.squeeze(-1)], grads.columns)
         clip_grad_norm(grads.flat, max_grad_norm)
-        adam.step(online.flat, grads.flat, lr)
+        adam.step(lr)
     return Step(loss, td_error.squeeze(-1))

@@ -260,27 +260,37 @@ class PCDQN(TrialBudgetMixin, DQN):
         if deterministic or self.exploration_rate <= 0.0:
             return self.policy.predict(observation, state, episode_start, deterministic)
         assert isinstance(self.action_space, spaces.Discrete)
-        vectorized = self.policy.is_vectorized_observation(observation)
+        fast = self._flat_bound(observation)
+        vectorized = fast or self.policy.is_vectorized_observation(observation)
         first = next(iter(observation.values())) if isinstance(observation, dict) else observation
-        rows = int(np.shape(first)[0]) if vectorized else 1
+        rows = len(first) if vectorized else 1
         explore = self._explore_rng.random(rows) < self.exploration_rate
-        randoms = self._explore_rng.integers(0, int(self.action_space.n), size=int(explore.sum()))
-        if explore.all():
+        n_explore = int(np.count_nonzero(explore))
+        randoms = self._explore_rng.integers(0, int(self.action_space.n), size=n_explore) if n_explore else None
+        if n_explore == rows:
+            assert randoms is not None
             return (randoms if vectorized else randoms.reshape(())), state
-        action = self._greedy(observation)
-        if action is None:
-            action, state = self.policy.predict(observation, state, episode_start, deterministic)
-        if explore.any():
+        if fast:
+            action = self._greedy(observation)
+            if n_explore:
+                action[explore] = randoms
+            return action, state
+        action, state = self.policy.predict(observation, state, episode_start, deterministic)
+        if n_explore:
             flat = np.array(action).reshape(-1)
             flat[explore] = randoms
             action = flat.reshape(np.shape(action))
         return action, state
 
-    def _greedy(self, observation: Any) -> np.ndarray | None:
-        """argmax_a Q(s, a) for a (n, obs_dim) array through the flat-bound network (None: not bound)."""
+    def _flat_bound(self, observation: Any) -> bool:
+        """Whether ``observation`` is a (n, obs_dim) array that :meth:`_greedy` can read."""
         flat = self.__dict__.get("_flat")
-        if flat is None or not isinstance(observation, np.ndarray) or observation.shape[1:] != (flat.layout.sizes[0],):
-            return None
+        return (flat is not None and isinstance(observation, np.ndarray) and observation.ndim == 2
+                and observation.shape[1] == flat.layout.sizes[0])
+
+    def _greedy(self, observation: np.ndarray) -> np.ndarray:
+        """argmax_a Q(s, a) of every row through the flat-bound network (:func:`~.functional.q_values`)."""
+        flat = self._flat
         with th.no_grad():
-            x = th.as_tensor(observation, device=self.device).float().unsqueeze(0)
-            return q_values(flat.layout, flat.online.views, x, flat.mixer)[0].argmax(dim=1).cpu().numpy()
+            x = th.as_tensor(observation, device=self.device).float()
+            return q_values(flat.layout, flat.online.columns, x, flat.mixer).argmax(dim=1).cpu().numpy()
