@@ -38,7 +38,7 @@ def layout_of(q_net: nn.Module) -> Layout | None:
         return None
     if q_net.dueling_net_arch:
         return None
-    n_actions = int(q_net.action_space.n)  # type: ignore[attr-defined]
+    n_actions = int(q_net.action_space.n)
     return Layout((int(space.shape[0]), *q_net.net_arch, n_actions + 1 if q_net.dueling else n_actions),
                   q_net.dueling)
 
@@ -74,8 +74,9 @@ class FlatPolicy:
         group = optimizer.param_groups[0]
         self.adam = Adam(self.online.flat, self.grads.flat, tuple(group["betas"]), float(group["eps"]))
         moments = [FlatModels(layout, self.adam.exp_avg), FlatModels(layout, self.adam.exp_avg_sq)]
-        state = [optimizer.state.get(p) for p in self.params]
-        if all(state):
+        found = [optimizer.state.get(p) for p in self.params]
+        state = [entry for entry in found if entry]
+        if len(state) == len(self.params):  # Adam has stepped (or a saved state was loaded)
             self.adam.steps.fill_(float(state[0]["step"]))
             with th.no_grad():
                 for j, entry in enumerate(state):

@@ -186,7 +186,7 @@ def backward(params: Sequence[th.Tensor], inputs: Sequence[th.Tensor], grad_out:
 
 
 def _relu_backward(grad: th.Tensor, output: th.Tensor) -> th.Tensor:
-    """``grad * (output > 0)`` in one kernel (the one autograd runs for ReLU; a compare and a multiply take 5x longer)."""
+    """``grad * (output > 0)`` in one kernel (autograd's for ReLU; a compare and a multiply take 5x longer)."""
     return th.ops.aten.threshold_backward(grad, output, 0.0)
 
 

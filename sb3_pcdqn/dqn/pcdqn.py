@@ -181,6 +181,9 @@ class PCDQN(TrialBudgetMixin, DQN):
     # ------------------------------------------------------------------ learning
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         out = super()._setup_learn(*args, **kwargs)
+        previous = self.__dict__.get("_flat")
+        if previous is not None:
+            previous.sync_optimizer()  # the new binding reads Adam's step count from the optimizer's state
         self._flat = FlatPolicy.bind(self.policy)  # every learn() rebinds: the modules may have been replaced
         return out
 
@@ -271,6 +274,7 @@ class PCDQN(TrialBudgetMixin, DQN):
             assert randoms is not None
             return (randoms if vectorized else randoms.reshape(())), state
         if fast:
+            assert isinstance(observation, np.ndarray)
             action = self._greedy(observation)
             if n_explore:
                 action[explore] = randoms
@@ -291,6 +295,7 @@ class PCDQN(TrialBudgetMixin, DQN):
     def _greedy(self, observation: np.ndarray) -> np.ndarray:
         """argmax_a Q(s, a) of every row through the flat-bound network (:func:`~.functional.q_values`)."""
         flat = self._flat
+        assert flat is not None
         with th.no_grad():
             x = th.as_tensor(observation, device=self.device).float()
             return q_values(flat.layout, flat.online.columns, x, flat.mixer).argmax(dim=1).cpu().numpy()

@@ -64,7 +64,8 @@ class DuelingHead(nn.Module):
         if not self.dueling:
             return self.q(self.trunk(features))
         if self.fused:
-            return th.matmul(self.value_advantage(self.trunk(features)), self.mixer)  # eq. 5
+            mixer: th.Tensor = self.mixer  # type: ignore[assignment]  # a buffer
+            return th.matmul(self.value_advantage(self.trunk(features)), mixer)  # eq. 5
         value, advantage = self.streams(features)
         return value + advantage - advantage.mean(dim=1, keepdim=True)  # eq. 5
 
