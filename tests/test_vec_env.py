@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -269,3 +270,34 @@ def test_get_attr_env_method_env_is_wrapped_lengths() -> None:
     assert len(env.env_is_wrapped(gym.Wrapper, indices=[3])) == 1
     env.set_attr("render_mode", None)
     assert env.get_attr("render_mode") == [None] * 6
+
+
+# ------------------------------------------------------------------------------------ seed groups
+def test_seed_groups_step_each_group_as_if_alone() -> None:
+    """Worlds [2g, 2g + 2) of a 6-world env seeded (7, 11, 13) replay a 2-world env seeded 7, 11 or 13."""
+    task = dict(size=8, n_agents=3, n_mines=4, pheromone=True)
+    seeds = (7, 11, 13)
+    packed = make_minefield_vec_env(n_worlds=6, seed=list(seeds), **task)
+    alone = [make_minefield_vec_env(n_worlds=2, seed=s, **task) for s in seeds]
+    rng = np.random.default_rng(0)
+    obs = packed.reset()
+    singles = [env.reset() for env in alone]
+    for _ in range(300):
+        actions = rng.integers(0, packed.action_space.n, size=packed.num_envs)
+        obs, rewards, dones, infos = packed.step(actions)
+        for g, env in enumerate(alone):
+            part = slice(6 * g, 6 * g + 6)  # 2 worlds x 3 agents
+            o, r, d, i = env.step(actions[part])
+            np.testing.assert_array_equal(obs[part], o)
+            np.testing.assert_array_equal(rewards[part], r)
+            np.testing.assert_array_equal(dones[part], d)
+            # trial records agree but for the env-wide numbering: world 2g + w is world w alone
+            packed_trials = [replace(x["trial"], index=0, world=x["trial"].world - 2 * g) for x in infos[part]
+                             if "trial" in x]
+            assert packed_trials == [replace(x["trial"], index=0) for x in i if "trial" in x]
+
+
+@pytest.mark.parametrize("seed", [[1, 2, 3, 4], [], "12", [1, -1]])
+def test_seed_groups_are_checked(seed) -> None:
+    with pytest.raises(ValueError, match="seed"):
+        make_minefield_vec_env(n_worlds=6, seed=seed, size=8, n_agents=2, n_mines=3)

@@ -8,6 +8,8 @@ whatever the number of worlds, the order of resets or the other worlds' historie
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from sb3_pcdqn.envs.config import short_repr
@@ -64,3 +66,17 @@ def seed_to_int(seed: int | None) -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 1 << 63:
         raise ValueError(f"seed must be an integer in [0, 2**63 - 1] or None, got {short_repr(seed)}")
     return int(seed)
+
+
+def seed_groups(seed: int | Sequence[int] | None, n_worlds: int) -> list[int]:
+    """The seeds of equal groups of ``n_worlds`` worlds: ``[seed]`` for one seed (or None), else one per group.
+
+    A sequence needs a length that divides ``n_worlds``; each entry is a seed as :func:`seed_to_int` takes.
+    """
+    if seed is None or isinstance(seed, (int, np.integer)):
+        return [seed_to_int(seed)]
+    if isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence) or not seed:
+        raise ValueError(f"seed must be an integer, None or a non-empty sequence of integers, got {short_repr(seed)}")
+    if n_worlds % len(seed):
+        raise ValueError(f"seed: {len(seed)} seeds cannot split {n_worlds} worlds into equal groups")
+    return [seed_to_int(s) for s in seed]

@@ -37,11 +37,13 @@ rules share the arrays above, and each rule's code sits beside the rule it imple
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from sb3_pcdqn.envs import _rng
+from sb3_pcdqn.envs._rng import seed_groups
 from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds
 
 DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
@@ -87,7 +89,7 @@ class MinefieldCore:
     ``trial`` (K,) trials started per world.
     """
 
-    def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | None = None) -> None:
+    def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | Sequence[int] | None = None) -> None:
         config.validate()
         self.config = config
         self.n_worlds = K = check_n_worlds(n_worlds, config)
@@ -377,13 +379,22 @@ class MinefieldCore:
             self.heading[w] = np.rint(bearing / 45.0).astype(np.int64) % 8
         self.t[w] = 0
 
-    def _set_seed(self, seed: int | None) -> None:
-        self.seed = _rng.seed_to_int(seed)
-        worlds = np.arange(self.n_worlds, dtype=np.int64)
-        self._world_keys = _rng.hash_keys(self.seed, worlds, _rng.STREAM_PLACEMENT)
+    def _set_seed(self, seed: int | Sequence[int] | None) -> None:
+        """Key the worlds: one seed for all, or a sequence of G seeds for G equal groups of worlds.
+
+        With G seeds, world ``g * K / G + w`` draws as world ``w`` of a ``K / G``-world core seeded with
+        ``seed[g]``: seed groups packed into one core (several training seeds stepped together) see
+        exactly the trials each would see alone.
+        """
+        seeds = seed_groups(seed, self.n_worlds)
+        per_group = self.n_worlds // len(seeds)
+        self.seed = seeds[0]
+        self.world_seeds = np.repeat(np.array(seeds, dtype=np.uint64), per_group)
+        self.world_index = np.tile(np.arange(per_group, dtype=np.int64), len(seeds))
+        self._world_keys = _rng.hash_keys(self.world_seeds, self.world_index, _rng.STREAM_PLACEMENT)
         self._stock_first[:] = -1  # layouts generated ahead belong to the old seed
 
-    def reset(self, seed: int | None = None) -> None:
+    def reset(self, seed: int | Sequence[int] | None = None) -> None:
         """Start trial 0 of every world; ``seed`` (None keeps the current one) keys every world's draws."""
         if seed is not None:
             self._set_seed(seed)

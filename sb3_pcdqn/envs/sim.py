@@ -37,6 +37,8 @@ The rules in full: docs/environment.md, Observation; Rewards; Pheromone medium.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from sb3_pcdqn.envs import _rng
@@ -56,10 +58,11 @@ class MinefieldSim:
 
     :param config: the task's knobs (validated here).
     :param n_worlds: K.
-    :param seed: keys every world's generator (None: fresh entropy).
+    :param seed: keys every world's generator (None: fresh entropy); a sequence of G seeds keys G equal
+        groups of worlds, each as if alone (``MinefieldCore._set_seed``).
     """
 
-    def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | None = None) -> None:
+    def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | Sequence[int] | None = None) -> None:
         config.validate()
         self.config = config
         self.core = MinefieldCore(config, n_worlds, seed)
@@ -84,17 +87,17 @@ class MinefieldSim:
             id_cols = (ids / max(N - 1, 1)).astype(np.float32)[None, :]
         self._id_cols = id_cols[:, None, :]  # (id_dim, 1, N)
         self._dirs = np.arange(8)[:, None, None]
-        self._attractor_keys = _rng.hash_keys(self.core.seed, np.arange(K), _rng.STREAM_ATTRACTOR)
+        self._attractor_keys = _rng.hash_keys(self.core.world_seeds, self.core.world_index, _rng.STREAM_ATTRACTOR)
 
     @property
     def obs_dim(self) -> int:
         return self.config.obs_dim
 
     # ------------------------------------------------------------------ episodes
-    def reset(self, seed: int | None = None) -> np.ndarray:
+    def reset(self, seed: int | Sequence[int] | None = None) -> np.ndarray:
         """Start trial 0 of every world; returns observations (K, N, D)."""
         self.core.reset(seed)
-        self._attractor_keys = _rng.hash_keys(self.core.seed, np.arange(self.n_worlds), _rng.STREAM_ATTRACTOR)
+        self._attractor_keys = _rng.hash_keys(self.core.world_seeds, self.core.world_index, _rng.STREAM_ATTRACTOR)
         if self.field is not None:
             self.field.reset()
         self.att_has[:] = False
