@@ -71,12 +71,10 @@ def seed_to_int(seed: int | None) -> int:
 def seed_groups(seed: int | Sequence[int] | None, n_worlds: int) -> list[int]:
     """The seeds of equal groups of ``n_worlds`` worlds: ``[seed]`` for one seed (or None), else one per group.
 
-    A sequence needs a length that divides ``n_worlds``; each entry is a seed as :func:`seed_to_int` takes.
+    A list or tuple needs a length that divides ``n_worlds``; each entry is a seed as :func:`seed_to_int` takes.
     """
-    if seed is None or isinstance(seed, (int, np.integer)):
-        return [seed_to_int(seed)]
-    if isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence) or not seed:
-        raise ValueError(f"seed must be an integer, None or a non-empty sequence of integers, got {short_repr(seed)}")
-    if n_worlds % len(seed):
+    if not isinstance(seed, (list, tuple)):
+        return [seed_to_int(seed)]  # type: ignore[arg-type]
+    if not seed or n_worlds % len(seed):
         raise ValueError(f"seed: {len(seed)} seeds cannot split {n_worlds} worlds into equal groups")
     return [seed_to_int(s) for s in seed]
