@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from torch import nn
 
 from sb3_pcdqn import PCDQN, make_minefield_vec_env
-from sb3_pcdqn.dqn.flat import FlatPolicy, layout_of
+from sb3_pcdqn.dqn.flat import FlatPolicies, layout_of
 from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, gradient_step, q_values, td_loss
 from sb3_pcdqn.dqn.policies import DuelingHead
 
@@ -160,11 +160,11 @@ def _model(**kwargs) -> PCDQN:
 def test_layout_of_covers_the_default_network_only() -> None:
     assert layout_of(_model().q_net) == Layout((32, 16, 9), True)  # 32 observations, 8 actions
     tanh = PCDQN("MlpPolicy", _model().env, policy_kwargs={"net_arch": [16], "activation_fn": nn.Tanh})
-    assert layout_of(tanh.q_net) is None and FlatPolicy.bind(tanh.policy) is None
+    assert layout_of(tanh.q_net) is None and FlatPolicies.bind([tanh.policy]) is None
     streams = PCDQN("MlpPolicy", _model().env, policy_kwargs={"net_arch": [16], "dueling_net_arch": [4]})
     assert layout_of(streams.q_net) is None
     sgd = PCDQN("MlpPolicy", _model().env, policy_kwargs={"net_arch": [16], "optimizer_class": th.optim.SGD})
-    assert FlatPolicy.bind(sgd.policy) is None
+    assert FlatPolicies.bind([sgd.policy]) is None
 
 
 def test_bound_modules_share_the_flat_memory() -> None:
@@ -218,6 +218,6 @@ def test_an_unbound_policy_trains_by_autograd_with_the_same_loss() -> None:
     loss_autograd, td_autograd = plain._autograd_step(batch)
     flat = bound._flat_policy()
     assert flat is not None
-    out = flat.step(Batch(*(t.unsqueeze(0) for t in batch)), 0.0, True, 10.0)
+    out = flat.step(Batch(*(t.unsqueeze(0) for t in batch)), np.array([0.0]), True, 10.0)
     assert float(out.loss[0]) == pytest.approx(loss_autograd, rel=1e-5)
     th.testing.assert_close(out.td_error[0], td_autograd, rtol=1e-5, atol=1e-6)

@@ -1,10 +1,11 @@
-"""A PCDQN policy's networks and Adam state moved into flat buffers, so that :mod:`.functional` can step them.
+"""PCDQN policies' networks and Adam state in flat buffers, so that :mod:`.functional` can step them.
 
-:meth:`FlatPolicy.bind` copies the online and target networks' parameters into one (1, n) buffer each
-and points every ``nn.Parameter`` at its slice (``param.data`` becomes a view), and does the same with
-Adam's moments in ``policy.optimizer.state``. The modules, SB3's target update (``polyak_update``),
-``state_dict`` / ``load_state_dict`` and saving then read and write the same memory the closed-form step
-updates; only Adam's step count is kept here and written back by :meth:`FlatPolicy.sync_optimizer`.
+:meth:`FlatPolicies.bind` copies the online and target networks' parameters of S policies into one
+(S, n) buffer each (row s: policy s) and points every ``nn.Parameter`` at its slice (``param.data``
+becomes a view), and does the same with Adam's moments in ``policy.optimizer.state``. The modules,
+SB3's target update (``polyak_update``), ``state_dict`` / ``load_state_dict`` and saving then read and
+write the same memory the closed-form step updates; only Adam's step counts are kept here and written
+back by :meth:`FlatPolicies.sync_optimizer`.
 
 Bound are policies whose Q-network :func:`layout_of` recognises and whose optimizer is ``torch.optim.Adam``
 without weight decay, AMSGrad or maximisation; others train by autograd (``PCDQN.train``).
@@ -12,6 +13,7 @@ without weight decay, AMSGrad or maximisation; others train by autograd (``PCDQN
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -20,7 +22,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from torch import nn
 
-from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, Step, gradient_step
+from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, Step, gradient_step, q_values
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy, DuelingQNetwork
 
 _ADAM_DEFAULTS_OFF = {"weight_decay": 0, "amsgrad": False, "maximize": False, "differentiable": False}
@@ -50,62 +52,84 @@ def _plain_adam(optimizer: th.optim.Optimizer) -> bool:
     return all(group.get(key, off) == off for key, off in _ADAM_DEFAULTS_OFF.items())
 
 
-def _flatten_into(params: list[nn.Parameter], flat: FlatModels) -> None:
-    """Copy ``params`` into model 0 of ``flat`` and make each parameter a view of its slice."""
+def _flatten_into(params: list[nn.Parameter], flat: FlatModels, row: int) -> None:
+    """Copy ``params`` into model ``row`` of ``flat`` and make each parameter a view of its slice."""
     with th.no_grad():
         for param, view in zip(params, flat.views):
-            view[0].copy_(param)
-            param.data = view[0]
+            view[row].copy_(param)
+            param.data = view[row]
 
 
-class FlatPolicy:
-    """One policy (S = 1) bound to flat buffers; :meth:`step` runs :func:`~.functional.gradient_step`."""
+class FlatPolicies:
+    """S policies bound to the rows of flat buffers (S = 1 for one PCDQN; a pack of seeds otherwise).
 
-    def __init__(self, policy: DuelingDQNPolicy, layout: Layout) -> None:
-        self.policy, self.layout = policy, layout
-        device = policy.device
-        self.online = FlatModels.zeros(layout, 1, device)
-        self.target = FlatModels.zeros(layout, 1, device)
-        self.grads = FlatModels.zeros(layout, 1, device)
-        self.params = list(policy.q_net.q_net.parameters())
-        _flatten_into(self.params, self.online)
-        _flatten_into(list(policy.q_net_target.q_net.parameters()), self.target)
-        optimizer = policy.optimizer
-        group = optimizer.param_groups[0]
+    :meth:`step` runs :func:`~.functional.gradient_step` on all rows; :meth:`greedy` evaluates the S
+    online networks on their slots' observations in one stacked pass.
+    """
+
+    def __init__(self, policies: Sequence[DuelingDQNPolicy], layout: Layout) -> None:
+        self.policies, self.layout = list(policies), layout
+        S, device = len(self.policies), self.policies[0].device
+        self.online = FlatModels.zeros(layout, S, device)
+        self.target = FlatModels.zeros(layout, S, device)
+        self.grads = FlatModels.zeros(layout, S, device)
+        self.params = [list(policy.q_net.q_net.parameters()) for policy in self.policies]
+        group = self.policies[0].optimizer.param_groups[0]
         self.adam = Adam(self.online.flat, self.grads.flat, tuple(group["betas"]), float(group["eps"]))
         moments = [FlatModels(layout, self.adam.exp_avg), FlatModels(layout, self.adam.exp_avg_sq)]
-        found = [optimizer.state.get(p) for p in self.params]
-        state = [entry for entry in found if entry]
-        if len(state) == len(self.params):  # Adam has stepped (or a saved state was loaded)
-            self.adam.steps.fill_(float(state[0]["step"]))
-            with th.no_grad():
-                for j, entry in enumerate(state):
-                    moments[0].views[j][0].copy_(entry["exp_avg"])
-                    moments[1].views[j][0].copy_(entry["exp_avg_sq"])
-        for j, param in enumerate(self.params):
-            optimizer.state[param] = {
-                "step": th.tensor(float(self.adam.steps[0])),  # kept current by sync_optimizer
-                "exp_avg": moments[0].views[j][0],
-                "exp_avg_sq": moments[1].views[j][0],
-            }
+        for row, policy in enumerate(self.policies):
+            _flatten_into(self.params[row], self.online, row)
+            _flatten_into(list(policy.q_net_target.q_net.parameters()), self.target, row)
+            optimizer = policy.optimizer
+            found = [optimizer.state.get(p) for p in self.params[row]]
+            state = [entry for entry in found if entry]
+            if len(state) == len(self.params[row]):  # Adam has stepped (or a saved state was loaded)
+                self.adam.steps[row] = float(state[0]["step"])
+                with th.no_grad():
+                    for j, entry in enumerate(state):
+                        moments[0].views[j][row].copy_(entry["exp_avg"])
+                        moments[1].views[j][row].copy_(entry["exp_avg_sq"])
+            for j, param in enumerate(self.params[row]):
+                optimizer.state[param] = {
+                    "step": self.adam.steps[row].clone(),  # kept current by sync_optimizer
+                    "exp_avg": moments[0].views[j][row],
+                    "exp_avg_sq": moments[1].views[j][row],
+                }
         self.mixer, self.picker = layout.mixer(device), layout.picker(device)
 
     @classmethod
-    def bind(cls, policy: Any) -> FlatPolicy | None:
-        """Bind ``policy`` (None when its network or optimizer is one the closed-form step does not cover)."""
-        if not isinstance(policy, DuelingDQNPolicy) or not _plain_adam(policy.optimizer):
+    def bind(cls, policies: Sequence[Any]) -> FlatPolicies | None:
+        """Bind ``policies`` (None when a network or optimizer is one the closed-form step does not cover,
+        or when they differ in layout or Adam settings)."""
+        layouts = set()
+        for policy in policies:
+            if not isinstance(policy, DuelingDQNPolicy) or not _plain_adam(policy.optimizer):
+                return None
+            layouts |= {layout_of(policy.q_net), layout_of(policy.q_net_target)}
+        groups = {(tuple(p.optimizer.param_groups[0]["betas"]), p.optimizer.param_groups[0]["eps"]) for p in policies}
+        layout = layouts.pop() if len(layouts) == 1 else None
+        if layout is None or len(groups) != 1:
             return None
-        online, target = layout_of(policy.q_net), layout_of(policy.q_net_target)
-        if online is None or online != target:
-            return None
-        return cls(policy, online)
+        return cls(policies, layout)
 
-    def step(self, batch: Batch, lr: float, double_q: bool, max_grad_norm: float) -> Step:
-        """One gradient step on ``batch`` (each tensor (1, B, ...)) at learning rate ``lr``."""
-        return gradient_step(self.layout, self.online, self.target, self.grads, self.adam, batch,
-                             np.array([lr]), double_q, max_grad_norm, self.mixer, self.picker)
+    def step(self, batch: Batch, lr: np.ndarray, double_q: bool, max_grad_norm: float,
+             rows: np.ndarray | None = None) -> Step:
+        """One gradient step on ``batch`` (each tensor (S, B, ...)), row s at learning rate ``lr[s]``.
+
+        ``rows`` (default all) are the rows whose Adam state moves; the others keep theirs.
+        """
+        return gradient_step(self.layout, self.online, self.target, self.grads, self.adam, batch, lr, double_q,
+                             max_grad_norm, self.mixer, self.picker, rows)
+
+    def greedy(self, observations: np.ndarray) -> np.ndarray:
+        """argmax_a Q(s, a) of every slot, (S, slots): row s of ``observations`` (S * slots, D) by network s."""
+        S = len(self.policies)
+        with th.no_grad():
+            x = th.as_tensor(observations, device=self.online.flat.device).float().view(S, -1, self.layout.sizes[0])
+            return q_values(self.layout, self.online.columns, x, self.mixer).argmax(dim=2).cpu().numpy()
 
     def sync_optimizer(self) -> None:
-        """Write Adam's step count into ``optimizer.state`` (its moments are views already)."""
-        for param in self.params:
-            self.policy.optimizer.state[param]["step"] = self.adam.steps[0].clone()
+        """Write Adam's step counts into each ``optimizer.state`` (its moments are views already)."""
+        for row, policy in enumerate(self.policies):
+            for param in self.params[row]:
+                policy.optimizer.state[param]["step"] = self.adam.steps[row].clone()

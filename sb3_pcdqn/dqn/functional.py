@@ -221,23 +221,28 @@ class Adam:
         self.betas, self.eps = (float(betas[0]), float(betas[1])), float(eps)
         self._rows = [list(t.unbind(0)) for t in (params, grads, self.exp_avg, self.exp_avg_sq, self.steps)]
 
-    def step(self, lr: np.ndarray) -> None:
-        """One update of every row; ``lr`` (S,) holds each row's learning rate."""
-        self.steps.add_(1.0)
+    def step(self, lr: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """One update of every row (or of ``rows``); ``lr`` (S,) holds each row's learning rate."""
         rates = np.asarray(lr, dtype=np.float64)
-        for rate in np.unique(rates):
-            rows = range(len(rates)) if len(rates) == 1 or (rates == rate).all() else np.flatnonzero(rates == rate)
-            params, grads, exp_avg, exp_avg_sq, steps = ([part[i] for i in rows] for part in self._rows)
+        chosen = np.arange(len(rates)) if rows is None else np.asarray(rows, dtype=np.int64)
+        if rows is None:
+            self.steps.add_(1.0)
+        else:
+            self.steps[th.from_numpy(chosen)] += 1.0
+        for rate in np.unique(rates[chosen]):
+            group = chosen[rates[chosen] == rate]
+            params, grads, exp_avg, exp_avg_sq, steps = ([part[i] for i in group] for part in self._rows)
             th._fused_adam_(params, grads, exp_avg, exp_avg_sq, [], steps, lr=float(rate), beta1=self.betas[0],
                             beta2=self.betas[1], weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
 
 
 def gradient_step(layout: Layout, online: FlatModels, target: FlatModels, grads: FlatModels, adam: Adam,
                   batch: Batch, lr: np.ndarray, double_q: bool, max_grad_norm: float,
-                  mixer: th.Tensor | None, picker: th.Tensor) -> Step:
+                  mixer: th.Tensor | None, picker: th.Tensor, rows: np.ndarray | None = None) -> Step:
     """One gradient step of every model on its own minibatch; updates ``online`` and ``adam`` in place.
 
-    ``adam`` updates ``online.flat`` from ``grads.flat``.
+    ``adam`` updates ``online.flat`` from ``grads.flat``; with ``rows`` only those models are updated (the
+    others' losses and TD errors are still computed).
 
     ``mixer`` and ``picker`` are ``layout.mixer()`` and ``layout.picker()``, made once by the caller.
     """
@@ -257,5 +262,5 @@ def gradient_step(layout: Layout, online: FlatModels, target: FlatModels, grads:
         grad_q = loss_gradient(td_error, batch.weights)
         backward(online.columns, inputs, grad_q * picker[batch.actions.squeeze(-1)], grads.columns)
         clip_grad_norm(grads.flat, max_grad_norm)
-        adam.step(lr)
+        adam.step(lr, rows)
     return Step(loss, td_error.squeeze(-1))

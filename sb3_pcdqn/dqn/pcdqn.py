@@ -36,7 +36,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, sb3_n_step_warning_ignored
-from sb3_pcdqn.dqn.flat import FlatPolicy
+from sb3_pcdqn.dqn.flat import FlatPolicies
 from sb3_pcdqn.dqn.functional import Batch, q_values, td_loss
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
 from sb3_pcdqn.dqn.trials import Q_LIMIT, TrialBudgetMixin
@@ -184,13 +184,13 @@ class PCDQN(TrialBudgetMixin, DQN):
         previous = self.__dict__.get("_flat")
         if previous is not None:
             previous.sync_optimizer()  # the new binding reads Adam's step count from the optimizer's state
-        self._flat = FlatPolicy.bind(self.policy)  # every learn() rebinds: the modules may have been replaced
+        self._flat = FlatPolicies.bind([self.policy])  # every learn() rebinds: the modules may have been replaced
         return out
 
-    def _flat_policy(self) -> FlatPolicy | None:
+    def _flat_policy(self) -> FlatPolicies | None:
         """The policy bound to flat buffers (bound on first use), or None where autograd trains it."""
         if "_flat" not in self.__dict__:
-            self._flat = FlatPolicy.bind(self.policy)
+            self._flat = FlatPolicies.bind([self.policy])
         return self._flat
 
     def set_parameters(self, *args: Any, **kwargs: Any) -> None:
@@ -205,37 +205,55 @@ class PCDQN(TrialBudgetMixin, DQN):
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """Gradient steps of eq. 3-5 (module docstring): :func:`~sb3_pcdqn.dqn.functional.gradient_step`
-        on the flat-bound policy, or the same loss (:func:`~sb3_pcdqn.dqn.functional.td_loss`) by autograd."""
-        self.policy.set_training_mode(True)
-        self._update_learning_rate(self.policy.optimizer)
-        self.beta = self.beta_0 + (1.0 - self.beta_0) * (1.0 - self._current_progress_remaining)
+        on the flat-bound policy, or the same loss (:func:`~sb3_pcdqn.dqn.functional.td_loss`) by autograd.
+
+        :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` runs the same steps (the methods below) for S seeds.
+        """
+        lr = np.array([self._start_training()])
         flat = self._flat_policy()
-        lr = float(self.policy.optimizer.param_groups[0]["lr"])
         losses: list[float] = []
         for _ in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=self.beta)
-            batch = Batch(data.observations, data.actions, data.next_observations, data.rewards, data.dones,
-                          data.discounts, data.weights)
+            batch, indices = self._sample(batch_size)
             if flat is not None:
                 step = flat.step(Batch(*(t.unsqueeze(0) for t in batch)), lr, self.double_q, self.max_grad_norm)
                 value, td_error = float(step.loss.item()), step.td_error[0]
             else:
                 value, td_error = self._autograd_step(batch)
-            losses.append(value)
-            if not value <= Q_LIMIT:  # NaN fails this too
-                what = "non-finite loss" if not math.isfinite(value) else f"loss beyond {Q_LIMIT:g}"
-                raise DivergenceError(
-                    f"{what} ({value:.3g}) at gradient step {self._n_updates + len(losses)} "
-                    f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
-                )
-            self.replay_buffer.update_priorities(data.indices, td_error.cpu().numpy())
+            self._finish_step(value, td_error, indices, losses)
+        self._finish_training(gradient_steps, losses)
+
+    def _start_training(self) -> float:
+        """Training mode, this round's learning rate (returned) and beta."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        self.beta = self.beta_0 + (1.0 - self.beta_0) * (1.0 - self._current_progress_remaining)
+        return float(self.policy.optimizer.param_groups[0]["lr"])
+
+    def _sample(self, batch_size: int) -> tuple[Batch, np.ndarray]:
+        """A minibatch (with IS weights for the current beta) and its buffer rows."""
+        data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=self.beta)
+        return Batch(data.observations, data.actions, data.next_observations, data.rewards, data.dones,
+                     data.discounts, data.weights), data.indices
+
+    def _finish_step(self, loss: float, td_error: th.Tensor, indices: np.ndarray, losses: list[float]) -> None:
+        """Check a step's loss (:class:`DivergenceError` beyond :data:`Q_LIMIT` or not finite), then set priorities."""
+        losses.append(loss)
+        if not loss <= Q_LIMIT:  # NaN fails this too
+            what = "non-finite loss" if not math.isfinite(loss) else f"loss beyond {Q_LIMIT:g}"
+            raise DivergenceError(
+                f"{what} ({loss:.3g}) at gradient step {self._n_updates + len(losses)} "
+                f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
+            )
+        self.replay_buffer.update_priorities(indices, td_error.cpu().numpy())
+
+    def _finish_training(self, gradient_steps: int, losses: list[float]) -> None:
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", float(np.mean(losses)))
         self.logger.record("train/beta", self.beta)
 
     def _autograd_step(self, batch: Batch) -> tuple[float, th.Tensor]:
-        """The step for policies :class:`FlatPolicy` does not bind: the same loss, autograd and the optimizer."""
+        """The step for policies :class:`FlatPolicies` does not bind: the same loss, autograd and the optimizer."""
         with th.no_grad():
             next_target = self.q_net_target(batch.next_observations)
             next_online = self.q_net(batch.next_observations) if self.double_q else None
@@ -260,31 +278,42 @@ class PCDQN(TrialBudgetMixin, DQN):
 
         The network is not evaluated when every row explores.
         """
-        if deterministic or self.exploration_rate <= 0.0:
+        fast = not deterministic and self._flat_bound(observation)
+        if not fast and (deterministic or self.exploration_rate <= 0.0):
             return self.policy.predict(observation, state, episode_start, deterministic)
         assert isinstance(self.action_space, spaces.Discrete)
-        fast = self._flat_bound(observation)
         vectorized = fast or self.policy.is_vectorized_observation(observation)
         first = next(iter(observation.values())) if isinstance(observation, dict) else observation
         rows = len(first) if vectorized else 1
-        explore = self._explore_rng.random(rows) < self.exploration_rate
-        n_explore = int(np.count_nonzero(explore))
-        randoms = self._explore_rng.integers(0, int(self.action_space.n), size=n_explore) if n_explore else None
-        if n_explore == rows:
-            assert randoms is not None
+        explore, randoms = self._explore_draws(rows)
+        if randoms is not None and len(randoms) == rows:
             return (randoms if vectorized else randoms.reshape(())), state
         if fast:
             assert isinstance(observation, np.ndarray)
             action = self._greedy(observation)
-            if n_explore:
+            if randoms is not None:
                 action[explore] = randoms
             return action, state
         action, state = self.policy.predict(observation, state, episode_start, deterministic)
-        if n_explore:
+        if randoms is not None:
             flat = np.array(action).reshape(-1)
             flat[explore] = randoms
             action = flat.reshape(np.shape(action))
         return action, state
+
+    def _explore_draws(self, rows: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Which of ``rows`` explore (probability epsilon each) and their random actions (None: none explores).
+
+        Nothing is drawn at epsilon 0; the random actions are drawn only when some row explores.
+        """
+        assert isinstance(self.action_space, spaces.Discrete)
+        if self.exploration_rate <= 0.0:
+            return np.zeros(rows, dtype=bool), None
+        explore = self._explore_rng.random(rows) < self.exploration_rate
+        n_explore = int(np.count_nonzero(explore))
+        if not n_explore:
+            return explore, None
+        return explore, self._explore_rng.integers(0, int(self.action_space.n), size=n_explore)
 
     def _flat_bound(self, observation: Any) -> bool:
         """Whether ``observation`` is a (n, obs_dim) array that :meth:`_greedy` can read."""
@@ -297,5 +326,5 @@ class PCDQN(TrialBudgetMixin, DQN):
         flat = self._flat
         assert flat is not None
         with th.no_grad():
-            x = th.as_tensor(observation, device=self.device).float()
-            return q_values(flat.layout, flat.online.columns, x, flat.mixer).argmax(dim=1).cpu().numpy()
+            x = th.as_tensor(observation, device=self.device).float().unsqueeze(0)  # stacked, as a pack's pass
+            return q_values(flat.layout, flat.online.columns, x, flat.mixer)[0].argmax(dim=1).cpu().numpy()

@@ -134,6 +134,14 @@ class TrialBudgetMixin:
         )
 
 
+    def _begin_trial_budget(self, total_trials: int, tb_log_name: str) -> None:
+        """What ``learn(total_trials=...)`` sets up before its first step, for a trainer that steps the model
+        itself (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`): counters, the budget, SB3's ``_setup_learn``."""
+        self.trials_done = 0
+        self._total_trials = int(total_trials)
+        self._setup_learn(_NO_LIMIT, None, True, tb_log_name, False)  # type: ignore[attr-defined]
+
+
 class _StopAfterTrials(BaseCallback):
     """Stops ``learn`` once the model has counted its trial budget."""
 

@@ -1,0 +1,101 @@
+"""PackedPCDQN (sb3_pcdqn.dqn.packed): S seeds in one process, each bit for bit as if trained alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_pcdqn import PCDQN, make_minefield_vec_env
+from sb3_pcdqn.dqn.packed import PackedPCDQN
+from sb3_pcdqn.dqn.trials import TrialRecorder
+from sb3_pcdqn.errors import DivergenceError
+from sb3_pcdqn.experiments.learners import LEARNERS
+
+TASK = dict(size=8, n_agents=2, n_mines=3)
+ALGO = dict(learning_starts=100, batch_size=16, target_update_interval=200, net_arch=[16])
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    n = th.get_num_threads()
+    th.set_num_threads(1)
+    yield
+    th.set_num_threads(n)
+
+
+def _build(seed: int, worlds: int = 1, **algo) -> PCDQN:
+    env = make_minefield_vec_env(n_worlds=worlds, seed=seed, **TASK)
+    return LEARNERS["pcdqn"].build({**ALGO, **algo}, env, seed, device="cpu")  # type: ignore[return-value]
+
+
+def _alone(seed: int, trials: int, worlds: int = 1, **algo) -> tuple[PCDQN, list]:
+    model, recorder = _build(seed, worlds, **algo), TrialRecorder()
+    model.learn(total_trials=trials, callback=[recorder])
+    return model, recorder.records[:trials]
+
+
+def _weights(model: PCDQN) -> th.Tensor:
+    return th.cat([p.detach().reshape(-1) for p in model.q_net.parameters()])
+
+
+@pytest.mark.parametrize("worlds", [1, 2])
+def test_each_seed_of_a_pack_trains_as_if_alone(worlds: int) -> None:
+    seeds, trials = [3, 5, 8], 120
+    pack = PackedPCDQN([_build(s, worlds) for s in seeds], make_minefield_vec_env(n_worlds=3 * worlds, seed=seeds,
+                                                                                 **TASK))
+    runs = pack.learn(trials)
+    for seed, run in zip(seeds, runs):
+        alone, records = _alone(seed, trials, worlds)
+        assert run.error is None and run.done
+        assert run.records[:trials] == records
+        assert (run.model.num_timesteps, run.model._n_updates) == (alone.num_timesteps, alone._n_updates)
+        assert th.equal(_weights(run.model), _weights(alone))
+        assert run.model.exploration_rate == alone.exploration_rate
+
+
+def test_a_pack_of_one_is_the_single_learner() -> None:
+    run = PackedPCDQN([_build(4)], make_minefield_vec_env(n_worlds=1, seed=[4], **TASK)).learn(80)[0]
+    alone, records = _alone(4, 80)
+    assert run.records[:80] == records and th.equal(_weights(run.model), _weights(alone))
+
+
+def test_finish_is_reported_per_seed_and_the_model_saves_and_loads(tmp_path) -> None:
+    seeds = [1, 2]
+    finished: list[int] = []
+
+    def on_finish(position: int, run) -> None:
+        finished.append(position)
+        run.model.save(tmp_path / f"seed{position}.zip")
+
+    pack = PackedPCDQN([_build(s) for s in seeds], make_minefield_vec_env(n_worlds=2, seed=seeds, **TASK))
+    runs = pack.learn(60, on_finish=on_finish)
+    assert sorted(finished) == [0, 1]
+    for position, run in enumerate(runs):
+        loaded = PCDQN.load(tmp_path / f"seed{position}.zip")
+        obs = np.random.default_rng(position).uniform(-1, 1, (20, 32)).astype(np.float32)
+        np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
+                                      run.model.predict(obs, deterministic=True)[0])
+        param = next(loaded.q_net.parameters())
+        assert float(loaded.policy.optimizer.state[param]["step"]) == run.model._n_updates
+
+
+def test_a_diverging_seed_stops_alone() -> None:
+    seeds = [0, 1]
+    models = [_build(s) for s in seeds]
+    with th.no_grad():  # seed 1's Q-values are 1e9 everywhere: its first loss is beyond the limit
+        for net in (models[1].q_net, models[1].q_net_target):
+            layer = [m for m in net.modules() if isinstance(m, th.nn.Linear)][-1]
+            layer.weight.zero_()
+            layer.bias.fill_(1e9)
+    runs = PackedPCDQN(models, make_minefield_vec_env(n_worlds=2, seed=seeds, **TASK)).learn(60)
+    assert isinstance(runs[1].error, DivergenceError) and "at gradient step 1 " in str(runs[1].error)
+    assert runs[0].error is None
+    _, records = _alone(0, 60)
+    assert runs[0].records[:60] == records
+
+
+def test_mismatched_models_are_refused() -> None:
+    env = make_minefield_vec_env(n_worlds=3, seed=[0, 1, 2], **TASK)
+    with pytest.raises(ValueError, match="slots"):
+        PackedPCDQN([_build(0), _build(1)], env)
