@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     grid.add_argument("--storage", help="SQLAlchemy URL (e.g. PostgreSQL) of a grid shared by several workers")
     grid.add_argument("--study", help="study name in the storage (default: grid-<name>)")
     grid.add_argument("--no-progress", action="store_true", help="hide the progress display")
+    grid.add_argument("--no-pack", action="store_true",
+                      help="train every run in its own process (default: a cell's seeds together, same results)")
     _add_training_arguments(grid)
 
     tune = verbs.add_parser("tune", help="Optuna search over sigma, lambda, beta, rho, c (and RL knobs)")
@@ -249,7 +251,8 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     grid = load_grid(_config_path(args.config), overrides=tuple(args.override))
     out = Path(args.out) if args.out else Path("reports") / grid.name
     result = run_grid(grid, out, jobs=args.jobs, progress=not args.no_progress, command=["sb3-pcdqn", *argv],
-                      storage=args.storage, study_name=args.study, device=device, tensorboard_log=tensorboard_log)
+                      storage=args.storage, study_name=args.study, device=device, tensorboard_log=tensorboard_log,
+                      pack=not args.no_pack)
     print(f"{out}: {len(result.done)} runs done, {len(result.skipped)} already finished, {len(result.failed)} failed")
     for run_id, error in sorted(result.failed.items()):
         print(f"  failed {run_id}: {error}", file=sys.stderr)

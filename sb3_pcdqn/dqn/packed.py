@@ -74,16 +74,20 @@ class PackedPCDQN:
         self.seeds = [SeedRun(model) for model in self.models]
 
     def learn(self, total_trials: int, on_finish: Callable[[int, SeedRun], None] | None = None,
-              tb_log_name: str = "PCDQN") -> list[SeedRun]:
+              tb_log_names: Sequence[str] | None = None, on_step: Callable[[], bool] | None = None) -> list[SeedRun]:
         """Train every seed for ``total_trials`` trials (as ``PCDQN.learn(total_trials=...)`` each).
 
         :param on_finish: called with (seed position, its :class:`SeedRun`) the moment a seed stops,
             so that its results can be written while the others train on.
+        :param tb_log_names: each seed's ``tb_log_name`` (its tensorboard folder, with a ``tensorboard_log``).
+        :param on_step: called after every step (the seeds' ``records`` hold the trials so far); False stops
+            every seed there.
         """
         S, n = len(self.models), self.slots
+        names = list(tb_log_names) if tb_log_names is not None else ["PCDQN"] * S
         obs = np.asarray(self.env.reset())
         for s, model in enumerate(self.models):
-            model._begin_trial_budget(total_trials, tb_log_name)
+            model._begin_trial_budget(total_trials, names[s])
             model._last_obs = obs[s * n:(s + 1) * n]
         binding = FlatPolicies.bind([model.policy for model in self.models])
         if binding is None:
@@ -103,6 +107,8 @@ class PackedPCDQN:
                     self._after_step(s, seed, actions, new_obs, rewards, dones, infos, on_finish)
             collected += 1
             obs = new_obs
+            if on_step is not None and not on_step():
+                break
             active = [s for s, seed in enumerate(self.seeds) if not seed.done]
             if not active:
                 break

@@ -51,11 +51,13 @@ class MinefieldVecEnv(VecEnv):
 
     :param config: the task (see :class:`~sb3_pcdqn.envs.config.MinefieldConfig`).
     :param n_worlds: K, independent worlds stepped together.
-    :param seed: keys every world's generator; ``seed()`` / ``reset()`` may change it later.
+    :param seed: keys every world's generator; ``seed()`` / ``reset()`` may change it later. A list of G
+        seeds keys G equal groups of worlds, each drawing as it would alone with its seed (a pack of
+        training seeds, :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`).
     :param render_mode: None or ``"rgb_array"``.
     """
 
-    def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | None = None,
+    def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | Sequence[int] | None = None,
                  render_mode: str | None = None) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {short_repr(render_mode)}")
@@ -75,7 +77,7 @@ class MinefieldVecEnv(VecEnv):
         self._zero_obs.flags.writeable = False
         self.trials_done = 0
         self._t_start = time.time()
-        self._seed_next = seed
+        self._seed_next: int | Sequence[int] | None = seed
 
     # ------------------------------------------------------------------ VecEnv API
     @property
@@ -90,10 +92,11 @@ class MinefieldVecEnv(VecEnv):
 
     def reset(self, seed: int | None = None) -> VecEnvObs:
         """Start trial 0 of every world; ``seed`` (or the one given to ``seed()``) keys the worlds."""
-        if seed is None:
-            seed = self._seeds[0] if self._seeds[0] is not None else self._seed_next
+        keys: int | Sequence[int] | None = seed
+        if keys is None:
+            keys = self._seeds[0] if self._seeds[0] is not None else self._seed_next
         self._seed_next = None
-        obs = self.sim.reset(seed)
+        obs = self.sim.reset(keys)
         self._reset_seeds()
         self._reset_options()
         self._agent_return[:] = 0.0
@@ -205,7 +208,7 @@ class MinefieldVecEnv(VecEnv):
         return [render_world(self.sim, w) for w in range(self.n_worlds)]
 
 
-def make_minefield_vec_env(n_worlds: int = 1, seed: int | None = None, render_mode: str | None = None,
+def make_minefield_vec_env(n_worlds: int = 1, seed: int | Sequence[int] | None = None, render_mode: str | None = None,
                            **knobs: Any) -> MinefieldVecEnv:
     """Build a :class:`MinefieldVecEnv` from keyword knobs (see ``MinefieldConfig`` for every knob).
 

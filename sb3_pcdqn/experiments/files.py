@@ -10,6 +10,7 @@ is removed by the next process that holds the folder (:func:`remove_temporaries`
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Callable
@@ -70,3 +71,13 @@ def remove_temporaries(folder: Path) -> list[Path]:
     for path in stale:
         path.unlink(missing_ok=True)
     return stale
+
+
+#: errors of a run that every other run would hit too (the output folder cannot take files): a grid
+#: stops at the first of them instead of failing run after run.
+OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG})
+
+
+def is_output_error(err: BaseException) -> bool:
+    """Whether ``err`` says the output folder cannot take files (disk full, read-only, no permission)."""
+    return isinstance(err, OSError) and err.errno in OUTPUT_ERRNOS

@@ -4,6 +4,11 @@
 report (:mod:`.report`) is written at the end. A rerun skips finished runs (those with ``DONE``) and
 starts unfinished ones again from scratch; a killed grid loses only the runs it had in flight.
 
+The unfinished seeds of a cell whose learner packs (``pcdqn`` and its variants) train together in one
+process (:func:`.runner.run_pack`): one unit of work for ``--jobs``, and the same files and bytes as
+training them one by one; each seed's folder is finished the moment that seed is. ``pack=False``
+(``--no-pack``) trains every run alone.
+
 One grid process at a time may work on a folder (an exclusive lock on ``OUT/.lock``, released by
 the system when the process dies), and on Linux worker processes die with their parent, so a
 rerun never races a stray worker of a killed grid.
@@ -17,7 +22,6 @@ The folder lock is then held only while grid files and the report are written.
 
 from __future__ import annotations
 
-import errno
 import json
 import multiprocessing
 import sys
@@ -33,14 +37,10 @@ import yaml
 
 from sb3_pcdqn.errors import ConfigError, SurplusTrial
 from sb3_pcdqn.experiments.config import GridConfig, RunConfig
-from sb3_pcdqn.experiments.files import remove_temporaries, write_atomic
-from sb3_pcdqn.experiments.runner import is_finished, run_one
+from sb3_pcdqn.experiments.files import is_output_error, remove_temporaries, write_atomic
+from sb3_pcdqn.experiments.runner import is_finished, pack_key, run_one, run_pack
 from sb3_pcdqn.experiments.workers import brief_lock, die_with_parent, folder_lock
 from sb3_pcdqn.progress import Progress
-
-#: errors of a run that every other run would hit too (the output folder cannot take files): the grid
-#: stops at the first of them instead of failing run after run.
-OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG})
 
 
 @dataclass
@@ -55,33 +55,71 @@ class GridResult:
 
 @dataclass(frozen=True)
 class _Training:
-    """How every run of a grid trains: the torch device and a tensorboard folder (see :func:`.runner.run_one`)."""
+    """How every run of a grid trains: the torch device, a tensorboard folder (see :func:`.runner.run_one`),
+    and whether the seeds of a cell train together (:func:`.runner.run_pack`)."""
 
     device: str = "auto"
     tensorboard_log: str | None = None
+    pack: bool = True
 
     def run(self, run: RunConfig, run_dir: Path) -> dict[str, Any]:
         return run_one(run, run_dir, device=self.device, tensorboard_log=self.tensorboard_log)
 
+    def run_unit(self, runs: list[RunConfig], out: Path) -> dict[str, dict[str, Any] | str]:
+        """Train one unit of :func:`_units`: each run's ``run.json`` record, or its error as one line.
 
-def _run_in_worker(run_dict: dict[str, Any], run_dir: str, training: _Training) -> dict[str, Any]:
-    return training.run(RunConfig.from_dict(run_dict), Path(run_dir))
+        An error that says the output folder cannot take files is raised instead.
+        """
+        dirs = [out / "runs" / run.run_id for run in runs]
+        if len(runs) == 1:
+            try:
+                return {runs[0].run_id: self.run(runs[0], dirs[0])}
+            except Exception as err:  # a failed run is reported; the grid goes on
+                if is_output_error(err):
+                    raise
+                return {runs[0].run_id: f"{type(err).__name__}: {err}"}
+        results = run_pack(runs, dirs, device=self.device, tensorboard_log=self.tensorboard_log)
+        return {k: v if isinstance(v, dict) else f"{type(v).__name__}: {v}" for k, v in results.items()}
+
+
+def _run_unit_in_worker(run_dicts: list[dict[str, Any]], out: str, training: _Training) -> dict[str, Any]:
+    return training.run_unit([RunConfig.from_dict(d) for d in run_dicts], Path(out))
+
+
+def _units(todo: list[RunConfig], pack: bool) -> list[list[RunConfig]]:
+    """The runs to do, as units of work: the unfinished seeds of a cell together (``pack`` and a learner that
+    packs, :func:`.runner.pack_key`), every other run alone; larger units first, else in grid order."""
+    units: list[list[RunConfig]] = []
+    packs: dict[Any, list[RunConfig]] = {}
+    for run in todo:
+        key = pack_key(run) if pack else None
+        if key is None:
+            units.append([run])
+        elif key in packs:
+            packs[key].append(run)
+        else:
+            packs[key] = [run]
+            units.append(packs[key])
+    return sorted(units, key=len, reverse=True)
 
 
 def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: bool = True,
              command: list[str] | None = None, report: bool = True, storage: str | None = None,
              study_name: str | None = None, device: str = "auto",
-             tensorboard_log: str | None = None) -> GridResult:
+             tensorboard_log: str | None = None, pack: bool = True) -> GridResult:
     """Run every unfinished run of ``grid`` into ``out_dir`` with ``jobs`` processes, then report.
 
     With ``storage`` (an SQLAlchemy URL) this process is one worker of a grid shared through it.
     ``progress`` shows the runs done (:class:`~sb3_pcdqn.progress.Progress`) with the last finished
     run's final success; ``device`` and ``tensorboard_log`` go to every run (:func:`.runner.run_one`).
+    With ``pack`` (the default) the unfinished seeds of a cell whose learner packs train together in one
+    process (:func:`.runner.run_pack`), with the same results as one by one; a shared grid (``storage``)
+    runs them one by one.
     """
     if jobs < 1:
         raise ConfigError(f"must be a positive integer, got {jobs}", key="--jobs")
     out = Path(out_dir)
-    training = _Training(device, tensorboard_log)
+    training = _Training(device, tensorboard_log, pack)
     if storage:
         return _run_shared(grid, out, storage, study_name or f"grid-{grid.name}", progress, command, report,
                            training)
@@ -248,44 +286,35 @@ def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result
     bar = Progress(total, "run", desc=f"grid {out}", initial=total - len(todo), enabled=progress)
     finished = total - len(todo)
 
-    def done(run_id: str, info: dict[str, Any] | None) -> None:
+    def done(results: dict[str, dict[str, Any] | str]) -> None:
         nonlocal finished
-        finished += 1
-        if info is not None:
-            result.done.append(run_id)
-        bar.update(finished, _run_status(info) if info is not None else None)
+        for run_id, info in results.items():
+            finished += 1
+            if isinstance(info, str):
+                result.failed[run_id] = info
+                bar.update(finished, None)
+            else:
+                result.done.append(run_id)
+                bar.update(finished, _run_status(info))
 
+    units = _units(todo, training.pack)
     try:
         if jobs == 1:
-            for run in todo:
-                try:
-                    info = training.run(run, out / "runs" / run.run_id)
-                except Exception as err:  # a failed run is reported; the grid goes on
-                    if _is_output_error(err):
-                        raise
-                    result.failed[run.run_id] = f"{type(err).__name__}: {err}"
-                    info = None
-                done(run.run_id, info)
+            for unit in units:
+                done(training.run_unit(unit, out))
             return
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=die_with_parent) as pool:
-            futures = {pool.submit(_run_in_worker, run.to_dict(), str(out / "runs" / run.run_id), training):
-                       run.run_id for run in todo}
+            futures = {pool.submit(_run_unit_in_worker, [run.to_dict() for run in unit], str(out), training): unit
+                       for unit in units}
             for future in as_completed(futures):
-                run_id = futures[future]
                 try:
-                    info = future.result()
+                    results = future.result()
                 except Exception as err:
-                    if _is_output_error(err):
+                    if is_output_error(err):
                         pool.shutdown(wait=True, cancel_futures=True)  # runs in flight end (or fail) first
                         raise
-                    result.failed[run_id] = f"{type(err).__name__}: {err}"
-                    info = None
-                done(run_id, info)
+                    results = {run.run_id: f"{type(err).__name__}: {err}" for run in futures[future]}
+                done(results)
     finally:
         bar.close()
-
-
-def _is_output_error(err: Exception) -> bool:
-    """Whether ``err`` says the output folder cannot take files (disk full, read-only, no permission)."""
-    return isinstance(err, OSError) and err.errno in OUTPUT_ERRNOS

@@ -77,6 +77,8 @@ class Learner:
     :param weights: a regular expression every tensor name of its saved ``policy.pth`` matches.
     :param description: what its saved network is, in a sentence ("a pcdqn network").
     :param pcdqn_defaults: take PCDQN's default for every hyperparameter the algorithm shares with it.
+    :param packs: the seeds of one config can train together in one process
+        (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`; :func:`~sb3_pcdqn.experiments.runner.run_pack`).
     """
 
     name: str
@@ -88,6 +90,7 @@ class Learner:
     weights: str
     description: str
     pcdqn_defaults: bool = False
+    packs: bool = False
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
         """The algorithm class (imported on first use)."""
@@ -133,6 +136,7 @@ LEARNERS: dict[str, Learner] = {
             policy_keys=("net_arch", "dueling_net_arch"),
             weights=r"q_net(_target)?\.q_net\.(trunk|q|value|advantage)",
             description="a pcdqn network",
+            packs=True,
         ),
         Learner(
             name="sb3_dqn",

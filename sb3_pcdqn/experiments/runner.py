@@ -38,7 +38,7 @@ from sb3_pcdqn.envs.records import TrialRecord, outcome_rates
 from sb3_pcdqn.envs.vec_env import MinefieldVecEnv, make_minefield_vec_env
 from sb3_pcdqn.errors import DivergenceError
 from sb3_pcdqn.experiments.config import RunConfig
-from sb3_pcdqn.experiments.files import is_temporary, write_atomic
+from sb3_pcdqn.experiments.files import is_output_error, is_temporary, write_atomic
 from sb3_pcdqn.experiments.learners import LEARNERS
 
 DONE = "DONE"
@@ -134,7 +134,13 @@ def _train_into(run: RunConfig, run_dir: Path, progress: bool, device: str,
         model.learn(total_trials=run.train.trials, callback=callbacks, tb_log_name=run.run_id)  # type: ignore[call-arg]
     except DivergenceError as err:
         raise DivergenceError(f"run {run.run_id}: {err}") from None
-    records = recorder.records[: run.train.trials]
+    return _write_outputs(run, run_dir, model, recorder.records, started, t0)
+
+
+def _write_outputs(run: RunConfig, run_dir: Path, model: BaseAlgorithm, recorded: list[TrialRecord],
+                   started: datetime, t0: float) -> dict[str, Any]:
+    """A trained run's ``trials.csv``, ``model.zip``, ``run.json`` and ``DONE``, in that order."""
+    records = recorded[: run.train.trials]
     write_atomic(run_dir / "trials.csv", trials_csv(records))
     save_model(model, run, run_dir / "model.zip")
     info = {
@@ -153,3 +159,71 @@ def _train_into(run: RunConfig, run_dir: Path, progress: bool, device: str,
     write_atomic(run_dir / "run.json", json.dumps(info, indent=2) + "\n")
     write_atomic(run_dir / DONE, json.dumps({"trials": len(records)}) + "\n")
     return info
+
+
+# ------------------------------------------------------------------------------ packed seeds
+def pack_key(run: RunConfig) -> tuple[str, str] | None:
+    """Runs with the same key train together in one process (:func:`run_pack`); None: this run trains alone.
+
+    The key is the run with its seed and id left out, for learners that pack (``Learner.packs``) with
+    the network the packed step covers (no ``dueling_net_arch`` stream layers).
+    """
+    if not LEARNERS[run.learner].packs or run.algo.get("dueling_net_arch"):
+        return None
+    data = run.to_dict()
+    del data["seed"], data["run_id"]
+    return run.learner, json.dumps(data, sort_keys=True, default=str)
+
+
+def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
+             tensorboard_log: str | None = None) -> dict[str, dict[str, Any] | Exception]:
+    """Train ``runs`` (one config, several seeds) together in this process, each into its folder.
+
+    Every seed trains bit for bit as :func:`run_one` trains it (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`)
+    and its folder gets the same files the moment it finishes, so a kill loses only unfinished seeds.
+    Returns each run's ``run.json`` record, or the error that stopped it (its folder then removed, as
+    :func:`run_one` removes a failed run's); an error that stops the whole pack is every unfinished
+    run's, unless the output folder cannot take files (:func:`~.files.is_output_error`), which raises.
+    """
+    import shutil
+
+    import torch
+
+    from sb3_pcdqn.dqn.packed import PackedPCDQN
+
+    torch.set_num_threads(1)
+    for run_dir in run_dirs:
+        if run_dir.exists():
+            _check_run_folder(run_dir)
+            shutil.rmtree(run_dir)
+        run_dir.mkdir(parents=True)
+    results: dict[str, dict[str, Any] | Exception] = {}
+    try:
+        for run, run_dir in zip(runs, run_dirs):
+            write_atomic(run_dir / "config.yaml", yaml.safe_dump(run.to_dict(), sort_keys=False))
+        started = datetime.now(timezone.utc)
+        t0 = time.perf_counter()
+        first = runs[0]
+        models = [build_model(run, make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env),
+                              device=device, tensorboard_log=tensorboard_log) for run in runs]
+        env = make_minefield_vec_env(n_worlds=first.train.n_worlds * len(runs), seed=[r.seed for r in runs],
+                                     **first.env)
+
+        def finished(position: int, seed: Any) -> None:
+            run, run_dir = runs[position], run_dirs[position]
+            if seed.error is not None:
+                shutil.rmtree(run_dir, ignore_errors=True)
+                results[run.run_id] = DivergenceError(f"run {run.run_id}: {seed.error}")
+            else:
+                results[run.run_id] = _write_outputs(run, run_dir, seed.model, seed.records, started, t0)
+
+        PackedPCDQN(models, env).learn(first.train.trials, on_finish=finished,  # type: ignore[arg-type]
+                                       tb_log_names=[run.run_id for run in runs])
+    except Exception as err:  # the pack failed: its unfinished runs leave no folder behind
+        for run, run_dir in zip(runs, run_dirs):
+            if run.run_id not in results:
+                shutil.rmtree(run_dir, ignore_errors=True)
+                results[run.run_id] = err
+        if is_output_error(err):
+            raise
+    return results
