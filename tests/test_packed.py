@@ -99,3 +99,35 @@ def test_mismatched_models_are_refused() -> None:
     env = make_minefield_vec_env(n_worlds=3, seed=[0, 1, 2], **TASK)
     with pytest.raises(ValueError, match="slots"):
         PackedPCDQN([_build(0), _build(1)], env)
+
+
+# ------------------------------------------------------------------------------------------ tune
+def test_a_tune_trial_with_packed_seeds_reports_and_prunes_as_one_by_one(tmp_path, monkeypatch) -> None:
+    """The same study (random sampler, median pruner that prunes) with packed and sequential seeds."""
+    import optuna
+    import yaml
+
+    from sb3_pcdqn.experiments import tune as tune_module
+    from sb3_pcdqn.experiments.tune_config import load_tune
+
+    path = tmp_path / "t.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "packtune", "env": {"size": 8, "n_agents": 2, "n_mines": 3},
+        "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
+        "train": {"trials": 40, "interval": 10, "n_worlds": 2}, "grid": {"seed": [0, 1]},
+        "search": {"env.max_steps": {"choices": [2, 40]}},
+        "tune": {"sampler": "random", "pruner": "median", "seed": 0, "startup_trials": 1, "objective_trials": 20},
+    }))
+    tune = load_tune(path)
+
+    def study_table() -> list[tuple]:
+        study = optuna.create_study(direction="maximize", sampler=optuna.samplers.RandomSampler(seed=0),
+                                    pruner=optuna.pruners.MedianPruner(n_startup_trials=1, n_warmup_steps=2))
+        study.optimize(tune_module._objective(tune, 4), n_trials=4, catch=(DivergenceError,))
+        return [(t.state, t.value, t.params, t.intermediate_values) for t in study.trials]
+
+    packed = study_table()
+    monkeypatch.setattr(tune_module, "pack_key", lambda run: None)
+    sequential = study_table()
+    assert packed == sequential
+    assert optuna.trial.TrialState.PRUNED in {row[0] for row in packed}

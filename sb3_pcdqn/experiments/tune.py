@@ -5,7 +5,9 @@ The tune file is read by :mod:`.tune_config`; the study's outputs are written by
 
 Objective: the mean success over the last ``objective_trials`` training trials, averaged over the
 seeds. Every ``train.interval`` trials the success of that interval is reported (steps counted
-across the seeds in order) to the pruner (median by default).
+across the seeds in order) to the pruner (median by default). The seeds of a trial of a learner that
+packs train together in one process (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`), with the same
+results, reports and pruning as one by one.
 
 Storage: ``sqlite:///OUT/study.db`` unless ``storage`` is given (any SQLAlchemy URL, e.g.
 PostgreSQL), so that workers on several machines join one study. Workers together run the asked
@@ -46,7 +48,7 @@ from sb3_pcdqn.dqn.trials import TrialRecorder
 from sb3_pcdqn.envs.records import finished_trials, outcome_rates
 from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, StorageError, SurplusTrial, TuneError
 from sb3_pcdqn.experiments.files import remove_temporaries
-from sb3_pcdqn.experiments.runner import build_model
+from sb3_pcdqn.experiments.runner import build_model, pack_key
 from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_for
 from sb3_pcdqn.experiments.tune_config import TuneConfig, apply_values, load_tune
 from sb3_pcdqn.experiments.tune_report import write_outputs
@@ -81,6 +83,8 @@ def _objective(tune: TuneConfig, budget: int) -> Any:
         _refuse_surplus(trial, budget)
         values = {p.name: p.suggest(trial) for p in tune.params}
         base = apply_values(tune.base, values)
+        if len(tune.seeds) > 1 and pack_key(base) is not None:
+            return _packed_objective(trial, tune, base)
         n_intervals = base.train.trials // base.train.interval
         scores = []
         for i, seed in enumerate(tune.seeds):
@@ -93,14 +97,73 @@ def _objective(tune: TuneConfig, budget: int) -> Any:
             try:
                 model.learn(total_trials=run.train.trials, callback=reporter)  # type: ignore[call-arg]
             except DivergenceError as err:  # the trial ends FAIL (caught by the worker), never a best value
-                trial.set_user_attr("diverged", f"seed {seed}: {err}")
-                raise DivergenceError(f"trial {trial.number}, seed {seed}: {err}") from None
+                _diverged(trial, seed, err)
             if reporter.pruned:
                 raise optuna.TrialPruned(f"pruned at interval {len(reporter.records) // run.train.interval}")
             scores.append(outcome_rates(reporter.records[: run.train.trials][-tune.objective_trials:])["arrived"])
         return float(np.mean(scores))
 
     return objective
+
+
+def _diverged(trial: optuna.Trial, seed: int, err: DivergenceError) -> None:
+    trial.set_user_attr("diverged", f"seed {seed}: {err}")
+    raise DivergenceError(f"trial {trial.number}, seed {seed}: {err}") from None
+
+
+def _packed_objective(trial: optuna.Trial, tune: TuneConfig, base: Any) -> float:
+    """The objective with the trial's seeds trained together (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`).
+
+    Every seed trains as it does alone, and the intervals reach the pruner in the order of the sequential
+    objective (all of seed 0's, then seed 1's, ...): a seed's reports wait until the seeds before it are
+    done, so the trial is pruned, fails or completes exactly as it does when its seeds train one by one.
+    """
+    from sb3_pcdqn.dqn.packed import PackedPCDQN
+    from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+
+    runs = [replace(base, seed=seed) for seed in tune.seeds]
+    models = [build_model(run, make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env))
+              for run in runs]
+    env = make_minefield_vec_env(n_worlds=base.train.n_worlds * len(runs), seed=list(tune.seeds), **base.env)
+    pack = PackedPCDQN(models, env)  # type: ignore[arg-type]
+    reports = _OrderedReports(trial, base.train.interval, base.train.trials // base.train.interval, pack.seeds)
+    pack.learn(base.train.trials, on_step=reports.step)
+    reports.step()  # seeds that finished on the last step
+    if reports.pruned:
+        raise optuna.TrialPruned(f"pruned at interval {reports.reported[reports.cursor]}")
+    if reports.error is not None:
+        _diverged(trial, tune.seeds[reports.cursor], reports.error)
+    return float(np.mean([outcome_rates(seed.records[: base.train.trials][-tune.objective_trials:])["arrived"]
+                          for seed in pack.seeds]))
+
+
+class _OrderedReports:
+    """Reports a pack's intervals to the trial in seed order; :meth:`step` says whether training goes on."""
+
+    def __init__(self, trial: optuna.Trial, interval: int, n_intervals: int, seeds: list[Any]) -> None:
+        self.trial, self.interval, self.n_intervals, self.seeds = trial, interval, n_intervals, seeds
+        self.reported = [0] * len(seeds)
+        self.cursor = 0
+        self.pruned = False
+        self.error: DivergenceError | None = None
+
+    def step(self) -> bool:
+        while self.cursor < len(self.seeds) and not self.pruned and self.error is None:
+            seed, c = self.seeds[self.cursor], self.cursor
+            while (self.reported[c] + 1) * self.interval <= len(seed.records):
+                k = self.reported[c] = self.reported[c] + 1
+                success = outcome_rates(seed.records[(k - 1) * self.interval:k * self.interval])["arrived"]
+                self.trial.report(success, c * self.n_intervals + k - 1)
+                if self.trial.should_prune():
+                    self.pruned = True
+                    return False
+            if not seed.done:
+                return True
+            if seed.error is not None:
+                self.error = seed.error
+                return False
+            self.cursor += 1
+        return not (self.pruned or self.error is not None)
 
 
 def _refuse_surplus(trial: optuna.Trial, budget: int) -> None:
