@@ -10,6 +10,10 @@ untimed warm-up run each. Unit: ``model.num_timesteps / wall time of learn()``, 
 slot's transition (a VecEnv step of K worlds x 4 agents is 4K timesteps).
 
 Cases: K = 1 (the paper's setup, 4 slots; the headline) and K = 64 (256 slots).
+
+Two more rows (benchmarks/_train_parts.py): ``PackedPCDQN`` training 10 seeds of the headline task
+together against one seed's ``PCDQN.learn`` (``packed_vs_single``, total timesteps/s of the pack over
+one seed's), and the breakdown of one VecEnv step of the headline run into its parts, in microseconds.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from benchmarks._common import Declaration, Target, alternate, distribution_versions, markdown_table, print_table
+from benchmarks._train_parts import DEFAULT_PACK_TRIALS, PARTS, packed_case, step_breakdown
 
 TASK: dict[str, Any] = {"n_agents": 4, "size": 16, "n_mines": 15}
 NET_ARCH = [256]
@@ -134,6 +139,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--ablation", action="store_true", help="also time PCDQN with dueling, double_q and prioritized all off"
     )
+    parser.add_argument(
+        "--pack-trials",
+        type=int,
+        default=DEFAULT_PACK_TRIALS,
+        help=f"trial budget of each seed in the packed-seeds case (default {DEFAULT_PACK_TRIALS})",
+    )
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -155,10 +166,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for learner in learners(settings, args.ablation):  # untimed: first-call costs of torch and SB3
         learner.run(HEADLINE_WORLDS, warm)
 
+    if args.pack_trials < 1:
+        raise SystemExit("--pack-trials must be >= 1")
     cases = [
         bench_case(HEADLINE_WORLDS, args.timesteps, settings, args.repeats, args.ablation),
         bench_case(WIDE_WORLDS, wide, settings, args.repeats, args.ablation),
     ]
+    algo = {**settings, **FLAGS_ON, "net_arch": list(NET_ARCH)}
+    packed = packed_case(TASK, algo, args.pack_trials, args.repeats)
+    breakdown = step_breakdown(TASK, algo, args.timesteps, args.repeats)
     head = cases[0]
     print(
         f"training throughput, timesteps/s of learn() (median of {args.repeats} alternating runs each, "
@@ -171,10 +187,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print("  SB3 DQN: plain Q head, uniform replay, single-network max targets. SB3's buffer stores padding")
     print("  slots' transitions too (ours drops them); a timestep is one slot transition in both.")
     print(f"pcdqn / sb3 dqn at K={head['worlds']} x {head['agents']} agents: {head['vs_sb3_dqn']:.2f}x")
+    print()
+    print(f"packed: {packed['seeds']} seeds x {packed['trials']} trials in one PackedPCDQN against one seed's learn()")
+    print_table([packed])
+    print(f"packed / single: {packed['packed_vs_single']:.2f}x")
+    print()
+    print("one VecEnv step of the K=1 run (one gradient step), microseconds per part (median of repeats):")
+    print_table([breakdown])
     return {
         "pcdqn_steps_per_s": head["pcdqn_steps_per_s"],
         "sb3_dqn_steps_per_s": head["sb3_dqn_steps_per_s"],
         "vs_sb3_dqn": head["vs_sb3_dqn"],
+        "packed_vs_single": packed["packed_vs_single"],
+        "packed": packed,
+        "breakdown": breakdown,
         "n_worlds": head["worlds"],
         "n_agents": head["agents"],
         "timesteps": args.timesteps,
@@ -205,6 +231,23 @@ def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[st
     if r["cases"] and "flags_off_vs_sb3_dqn" in r["cases"][0]:
         columns += ["pcdqn_flags_off_steps_per_s", "flags_off_vs_sb3_dqn"]
     settings = ", ".join(f"{k}={v}" for k, v in r["settings"].items())
+    extra: list[str] = []
+    if "packed" in r:
+        p, b = r["packed"], r["breakdown"]
+        extra = [
+            "",
+            f"Packed seeds: **{p['packed_vs_single']:.2f}x** — {p['seeds']} seeds x {p['trials']} trials trained "
+            f"together by `PackedPCDQN` do {p['packed_steps_per_s']:,.0f} timesteps/s in all, one seed's "
+            f"`PCDQN.learn` {p['single_steps_per_s']:,.0f}.",
+            "",
+            markdown_table([p], tuple(p)),
+            "",
+            f"Where one VecEnv step of the K=1 run goes ({b['step']:,.0f} us, one gradient step), microseconds: "
+            "sample and priorities are the replay buffer, forward / loss / backward / optimizer the gradient "
+            "step, predict the action choice, env the VecEnv step, other the rest of `learn()`.",
+            "",
+            markdown_table([b], (*PARTS, "other", "step")),
+        ]
     return [
         f"Headline: **{r['pcdqn_steps_per_s']:,.0f} timesteps/s**, **{r['vs_sb3_dqn']:.2f}x** SB3's DQN "
         f"({r['sb3_dqn_steps_per_s']:,.0f}) at {r['n_worlds']} world x {r['n_agents']} agents; median of "
@@ -213,6 +256,7 @@ def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[st
         markdown_table(r["cases"], tuple(columns)),
         "",
         f"Both with net_arch {r['net_arch']} and PCDQN's defaults: {settings}.",
+        *extra,
     ]
 
 
@@ -229,7 +273,7 @@ def _explain_ratio(result: dict[str, Any]) -> str:
 
 DECLARATION = Declaration(
     order=30,
-    quick_args=("--timesteps", "1100", "--wide-timesteps", "1100", "--repeats", "1"),  # past learning_starts (1000)
+    quick_args=("--timesteps", "1100", "--wide-timesteps", "1100", "--repeats", "1", "--pack-trials", "5"),
     title="Training throughput against SB3's DQN",
     section=section,
     targets=(
@@ -237,9 +281,16 @@ DECLARATION = Declaration(
             "PCDQN timesteps/s against SB3's DQN, 1 world x 4 agents",
             "vs_sb3_dqn",
             ">=",
-            0.75,
+            1.25,
             "{:.2f}x",
             explain=_explain_ratio,
+        ),
+        Target(
+            "timesteps/s of 10 seeds packed in one process against one seed's learn()",
+            "packed_vs_single",
+            ">=",
+            4.0,
+            "{:.2f}x",
         ),
     ),
 )
