@@ -281,7 +281,8 @@ def test_seed_groups_step_each_group_as_if_alone() -> None:
     alone = [make_minefield_vec_env(n_worlds=2, seed=s, **task) for s in seeds]
     rng = np.random.default_rng(0)
     obs = packed.reset()
-    singles = [env.reset() for env in alone]
+    for g, env in enumerate(alone):
+        np.testing.assert_array_equal(obs[6 * g:6 * g + 6], env.reset())
     for _ in range(300):
         actions = rng.integers(0, packed.action_space.n, size=packed.num_envs)
         obs, rewards, dones, infos = packed.step(actions)

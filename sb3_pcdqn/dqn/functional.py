@@ -224,16 +224,23 @@ class Adam:
     def step(self, lr: np.ndarray, rows: np.ndarray | None = None) -> None:
         """One update of every row (or of ``rows``); ``lr`` (S,) holds each row's learning rate."""
         rates = np.asarray(lr, dtype=np.float64)
-        chosen = np.arange(len(rates)) if rows is None else np.asarray(rows, dtype=np.int64)
-        if rows is None:
+        if rows is None or len(rows) == len(rates):
             self.steps.add_(1.0)
+            if (rates == rates[0]).all():  # one call for all rows (the usual case)
+                self._fused(self._rows, float(rates[0]))
+                return
+            chosen = np.arange(len(rates))
         else:
+            chosen = np.asarray(rows, dtype=np.int64)
             self.steps[th.from_numpy(chosen)] += 1.0
         for rate in np.unique(rates[chosen]):
             group = chosen[rates[chosen] == rate]
-            params, grads, exp_avg, exp_avg_sq, steps = ([part[i] for i in group] for part in self._rows)
-            th._fused_adam_(params, grads, exp_avg, exp_avg_sq, [], steps, lr=float(rate), beta1=self.betas[0],
-                            beta2=self.betas[1], weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
+            self._fused([[part[i] for i in group] for part in self._rows], float(rate))
+
+    def _fused(self, rows: list[list[th.Tensor]], lr: float) -> None:
+        params, grads, exp_avg, exp_avg_sq, steps = rows
+        th._fused_adam_(params, grads, exp_avg, exp_avg_sq, [], steps, lr=lr, beta1=self.betas[0],
+                        beta2=self.betas[1], weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
 
 
 def gradient_step(layout: Layout, online: FlatModels, target: FlatModels, grads: FlatModels, adam: Adam,
