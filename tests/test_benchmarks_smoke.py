@@ -52,7 +52,7 @@ def test_per_benchmark_ends_with_one_json_line() -> None:
 
 
 def test_train_benchmark_ends_with_one_json_line() -> None:
-    proc = _benchmarks("train", "--timesteps", "2000", "--repeats", "1")
+    proc = _benchmarks("train", "--timesteps", "2000", "--repeats", "1", "--pack-trials", "5")
     result = _last_json(proc)
     assert result["benchmark"] == "train"
     for key in ("pcdqn_steps_per_s", "sb3_dqn_steps_per_s", "vs_sb3_dqn"):
@@ -63,6 +63,13 @@ def test_train_benchmark_ends_with_one_json_line() -> None:
     for case in result["cases"]:  # past learning_starts: both trained, equally often
         assert case["pcdqn_updates"] == case["sb3_dqn_updates"] > 0
     assert result["settings"]["learning_starts"] < result["timesteps"]
+    packed = result["packed"]
+    assert result["packed_vs_single"] == pytest.approx(packed["packed_steps_per_s"] / packed["single_steps_per_s"])
+    assert packed["seeds"] == 10 and packed["packed_timesteps"] > packed["single_timesteps"] > 0
+    parts = result["breakdown"]
+    assert parts["step"] > 0 and all(parts[name] > 0 for name in ("sample", "forward", "backward", "env"))
+    measured = sum(v for k, v in parts.items() if k not in ("step", "other"))
+    assert parts["other"] == pytest.approx(parts["step"] - measured)
 
 
 def test_scaling_benchmark_covers_worlds_agents_and_field_size() -> None:
@@ -162,7 +169,8 @@ def test_all_quick_writes_the_report_and_its_json(tmp_path: Path) -> None:
     assert {"cpu_count", "python", "numpy"} <= set(document["machine"])
     statuses = {f"{t['benchmark']}.{t['key']}": t["status"] for t in document["targets"]}
     assert statuses == summary["targets"]
-    assert set(statuses) == {"env.agent_steps_per_s", "env.vs_supersuit", "per.vs_cpprb", "train.vs_sb3_dqn"}
+    assert set(statuses) == {"env.agent_steps_per_s", "env.vs_supersuit", "per.vs_cpprb", "train.vs_sb3_dqn",
+                             "train.packed_vs_single"}
     assert statuses["per.vs_cpprb"] == "n/a"  # quick: 10,000 rows, the target is for 1,000,000
     assert all(s in ("met", "missed") for k, s in statuses.items() if k != "per.vs_cpprb")
     assert results["env"]["vs_supersuit"] > 1 and results["memory"]["nbytes_vs_raw"] >= 1
@@ -211,6 +219,7 @@ def test_every_registered_benchmark_declares_itself_and_imports_light() -> None:
         ("env", "vs_supersuit"),
         ("per", "vs_cpprb"),
         ("train", "vs_sb3_dqn"),
+        ("train", "packed_vs_single"),
     ]
 
 
@@ -242,6 +251,7 @@ def test_report_names_a_failed_benchmark_and_its_targets() -> None:
         ("env", "failed"),
         ("env", "failed"),
         ("per", "missed"),
+        ("train", "failed"),
         ("train", "failed"),
     ]
     machine = {"processor": "x86_64", "cpu_count": 2, "platform": "Linux", "python": "3", "numpy": "2"}

@@ -39,14 +39,20 @@ def _weights(model: PCDQN) -> th.Tensor:
     return th.cat([p.detach().reshape(-1) for p in model.q_net.parameters()])
 
 
-@pytest.mark.parametrize("worlds", [1, 2])
-def test_each_seed_of_a_pack_trains_as_if_alone(worlds: int) -> None:
+@pytest.mark.parametrize(("worlds", "algo"), [
+    (1, {}),
+    (2, {}),
+    (1, {"buffer_size": 300}),  # the buffers wrap around
+    (1, {"n_steps": 3}),  # each buffer folds its own n-step rows
+    (1, {"prioritized": False, "double_q": False, "dueling": False}),
+])
+def test_each_seed_of_a_pack_trains_as_if_alone(worlds: int, algo: dict) -> None:
     seeds, trials = [3, 5, 8], 120
-    pack = PackedPCDQN([_build(s, worlds) for s in seeds], make_minefield_vec_env(n_worlds=3 * worlds, seed=seeds,
-                                                                                 **TASK))
+    pack = PackedPCDQN([_build(s, worlds, **algo) for s in seeds],
+                       make_minefield_vec_env(n_worlds=3 * worlds, seed=seeds, **TASK))
     runs = pack.learn(trials)
     for seed, run in zip(seeds, runs):
-        alone, records = _alone(seed, trials, worlds)
+        alone, records = _alone(seed, trials, worlds, **algo)
         assert run.error is None and run.done
         assert run.records[:trials] == records
         assert (run.model.num_timesteps, run.model._n_updates) == (alone.num_timesteps, alone._n_updates)

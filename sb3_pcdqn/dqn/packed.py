@@ -35,6 +35,7 @@ from stable_baselines3.common.type_aliases import TrainFrequencyUnit
 
 from sb3_pcdqn.dqn.flat import FlatPolicies
 from sb3_pcdqn.dqn.functional import Batch
+from sb3_pcdqn.dqn.packed_replay import PackedReplay
 from sb3_pcdqn.dqn.pcdqn import PCDQN
 from sb3_pcdqn.envs.records import TrialRecord, finished_trials
 from sb3_pcdqn.envs.vec_env import MinefieldVecEnv
@@ -96,15 +97,23 @@ class PackedPCDQN:
         for model in self.models:
             model._flat = None  # the pack steps them; a later learn() binds each on its own again
         self._binding = binding
-        self._batches: list[tuple[Batch, np.ndarray] | None] = [None] * S
+        self._replay = PackedReplay([model.replay_buffer for model in self.models])
+        self._storing: list[int] = []
         collected = 0
         while not all(seed.done for seed in self.seeds):
             actions = self._actions(binding, obs)
             stepped, rewards, dones, infos = self.env.step(actions)
             new_obs = np.asarray(stepped)
+            next_obs = new_obs.copy()
+            for i in np.flatnonzero(dones).tolist():
+                terminal = infos[i].get("terminal_observation")
+                if terminal is not None:
+                    next_obs[i] = terminal
+            self._storing = []
             for s, seed in enumerate(self.seeds):
                 if not seed.done:
                     self._after_step(s, seed, actions, new_obs, rewards, dones, infos, on_finish)
+            self._replay.store(self._storing, obs, next_obs, actions, rewards, dones, infos)
             collected += 1
             obs = new_obs
             if on_step is not None and not on_step():
@@ -159,8 +168,8 @@ class PackedPCDQN:
             self._finish(s, seed, on_finish)
             return
         model._update_info_buffer(seed_infos, dones[part])
-        model._store_transition(model.replay_buffer, actions[part], new_obs[part], rewards[part], dones[part],
-                                seed_infos)
+        self._storing.append(s)  # stored for all seeds at once, after this step (as _store_transition stores)
+        model._last_original_obs, model._last_obs = model._last_obs, new_obs[part]
         model._update_current_progress_remaining(model.num_timesteps, model._total_timesteps)
         model._on_step()
         for done in dones[part]:
@@ -186,20 +195,29 @@ class PackedPCDQN:
         losses: dict[int, list[float]] = {s: [] for s in active}
         lead = models[active[0]]
         for _ in range(gradient_steps):
-            for s in active:
-                self._batches[s] = models[s]._sample(batch_size)
-            parts = [entry for entry in self._batches if entry is not None]
-            if len(parts) < len(models):  # rows of seeds that stopped before their first batch
-                parts = [entry if entry is not None else parts[0] for entry in self._batches]
-            batch = Batch(*(th.stack(column) for column in zip(*(b for b, _ in parts))))
+            betas = np.array([models[s].beta for s in active])
+            sampled, indices = self._replay.sample(active, batch_size, betas)
+            if len(active) == len(models):
+                batch = sampled
+            else:  # rows of stopped seeds get a copy of an active seed's batch (their results are dropped)
+                where = np.zeros(len(models), dtype=np.int64)
+                where[active] = np.arange(len(active))
+                batch = Batch(*(part[th.from_numpy(where)] for part in sampled))
             step = self._binding.step(batch, lr, lead.double_q, lead.max_grad_norm, np.array(active))
             values = step.loss.tolist()
-            for s in list(active):
+            sampled_rows = list(active)
+            kept = []  # positions in sampled_rows of the seeds whose loss passed
+            for i, s in enumerate(sampled_rows):
                 try:
-                    models[s]._finish_step(values[s], step.td_error[s], parts[s][1], losses[s])
+                    models[s]._check_loss(values[s], losses[s])
+                    kept.append(i)
                 except DivergenceError as err:
                     self.seeds[s].error = err
                     active.remove(s)
                     self._finish(s, self.seeds[s], on_finish)
+            if kept:
+                seeds_kept = [sampled_rows[i] for i in kept]
+                td = step.td_error.cpu().numpy()
+                self._replay.update_priorities(seeds_kept, indices[kept], td[seeds_kept])
         for s in active:
             models[s]._finish_training(gradient_steps, losses[s])

@@ -236,7 +236,12 @@ class PCDQN(TrialBudgetMixin, DQN):
                      data.discounts, data.weights), data.indices
 
     def _finish_step(self, loss: float, td_error: th.Tensor, indices: np.ndarray, losses: list[float]) -> None:
-        """Check a step's loss (:class:`DivergenceError` beyond :data:`Q_LIMIT` or not finite), then set priorities."""
+        """Check a step's loss (:meth:`_check_loss`), then set the sampled rows' priorities."""
+        self._check_loss(loss, losses)
+        self.replay_buffer.update_priorities(indices, td_error.cpu().numpy())
+
+    def _check_loss(self, loss: float, losses: list[float]) -> None:
+        """Record a step's loss; :class:`DivergenceError` when it is beyond :data:`Q_LIMIT` or not finite."""
         losses.append(loss)
         if not loss <= Q_LIMIT:  # NaN fails this too
             what = "non-finite loss" if not math.isfinite(loss) else f"loss beyond {Q_LIMIT:g}"
@@ -244,7 +249,6 @@ class PCDQN(TrialBudgetMixin, DQN):
                 f"{what} ({loss:.3g}) at gradient step {self._n_updates + len(losses)} "
                 f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
             )
-        self.replay_buffer.update_priorities(indices, td_error.cpu().numpy())
 
     def _finish_training(self, gradient_steps: int, losses: list[float]) -> None:
         self._n_updates += gradient_steps

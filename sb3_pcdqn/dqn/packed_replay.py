@@ -1,0 +1,209 @@
+"""The replay buffers of a pack of seeds with their storage shared: sampling and priority updates for
+all seeds in a few array operations, each seed's numbers exactly those of its own buffer.
+
+:class:`PackedReplay` moves the arrays of S :class:`~sb3_pcdqn.dqn.buffers.PrioritizedReplayBuffer`
+objects (observations, actions, rewards, ..., the sum trees' nodes) into (S, ...) arrays and leaves
+each buffer a view of its row, so every buffer still works alone (``add``, ``sample``, saving). Its
+:meth:`~PackedReplay.sample` draws from each seed's own generator, in the order the buffer's
+``sample`` draws, and computes the same indices, weights and rows; :meth:`~PackedReplay.update_priorities`
+writes what each buffer's ``update_priorities`` writes. The sum-tree search and update are the
+buffer's (:class:`~sb3_pcdqn.dqn.buffers.SumTree`), run on all trees at once with each tree's nodes
+at its own offset.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch as th
+
+from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
+from sb3_pcdqn.dqn.functional import Batch
+
+_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "discounts", "timeouts")
+
+
+class PackedReplay:
+    """S buffers of one configuration (capacity, spaces, prioritized, alpha, prio_eps) with shared storage."""
+
+    def __init__(self, buffers: Sequence[PrioritizedReplayBuffer]) -> None:
+        first = buffers[0]
+        shape = (first.buffer_size, first.obs_shape, first.prioritized, first.alpha, first.prio_eps, first.device)
+        for buffer in buffers:
+            if (buffer.buffer_size, buffer.obs_shape, buffer.prioritized, buffer.alpha, buffer.prio_eps,
+                    buffer.device) != shape:
+                raise ValueError("packed replay buffers need the same capacity, spaces and priority settings")
+        self.buffers = list(buffers)
+        self.device = first.device
+        self.arrays = {name: np.stack([getattr(b, name) for b in buffers]) for name in _ARRAYS}
+        for row, buffer in enumerate(buffers):
+            for name in _ARRAYS:
+                setattr(buffer, name, self.arrays[name][row])
+        self.trees = [b.tree for b in buffers] if first.prioritized else None
+        if self.trees is not None:
+            self.nodes = np.stack([tree.nodes for tree in self.trees])  # type: ignore[union-attr]
+            for row, tree in enumerate(self.trees):
+                tree.nodes = self.nodes[row]  # type: ignore[union-attr]
+            tree0 = self.trees[0]
+            assert tree0 is not None
+            self.leaf0, self.top, self.levels = tree0.leaf0, tree0.top, tree0.levels_below_top
+            self._flat_nodes = self.nodes.reshape(-1)
+            self._offsets = (np.arange(len(buffers), dtype=np.int64) * self.nodes.shape[1])[:, None]
+
+    def store(self, rows: Sequence[int], obs: np.ndarray, next_obs: np.ndarray, actions: np.ndarray,
+              rewards: np.ndarray, dones: np.ndarray, infos: Sequence[dict]) -> None:
+        """One VecEnv step of the pack, stored as each buffer's ``add`` stores its seed's slots.
+
+        ``obs`` ... ``infos`` cover all S x n slots (seed s: slots ``s * n .. s * n + n - 1``), and
+        ``next_obs`` already holds each done slot's terminal observation (as SB3's ``_store_transition``
+        passes it); only the seeds ``rows`` store. Padding slots are dropped and a timeout is not terminal.
+        """
+        first = self.buffers[0]
+        if first.n_steps != 1:  # n-step folding keeps per-slot queues: each buffer folds its own
+            n = first.n_envs
+            for r in rows:
+                part = slice(r * n, (r + 1) * n)
+                self.buffers[r].add(obs[part], next_obs[part], actions[part], rewards[part], dones[part],
+                                    list(infos[part]))
+            return
+        n, C = first.n_envs, first.buffer_size
+        real = np.zeros(len(infos), dtype=bool)
+        timeout = np.zeros(len(infos), dtype=bool)
+        for r in rows:
+            for i in range(r * n, (r + 1) * n):
+                info = infos[i]
+                if not info:
+                    real[i] = True
+                elif not info.get("padding"):
+                    real[i] = True
+                    timeout[i] = bool(first.handle_timeout_termination and info.get("TimeLimit.truncated"))
+        slots = np.flatnonzero(real)
+        if slots.size == 0:
+            return
+        seed_of = slots // n
+        counts = np.bincount(seed_of, minlength=len(self.buffers))
+        starts = np.array([b.pos for b in self.buffers], dtype=np.int64)
+        rank = np.arange(slots.size) - np.repeat(np.cumsum(counts) - counts, counts)[: slots.size]
+        where = (starts[seed_of] + rank) % C
+        a = self.arrays
+        a["observations"][seed_of, where] = np.asarray(obs).reshape(len(infos), -1)[slots]
+        a["next_observations"][seed_of, where] = np.asarray(next_obs).reshape(len(infos), -1)[slots]
+        a["actions"][seed_of, where, 0] = np.asarray(actions).reshape(-1)[slots]
+        a["rewards"][seed_of, where] = np.asarray(rewards, dtype=np.float64).reshape(-1)[slots].astype(np.float32)
+        done = np.asarray(dones, dtype=bool).reshape(-1)[slots]
+        a["dones"][seed_of, where] = (done & ~timeout[slots]).astype(np.float32)
+        a["discounts"][seed_of, where] = np.float32(first.gamma)
+        if self.trees is not None:
+            peaks = np.array([b.max_priority for b in self.buffers])
+            self._set_leaves(seed_of, where, peaks[seed_of])
+        for r in np.flatnonzero(counts).tolist():
+            buffer, m = self.buffers[r], int(counts[r])
+            buffer.full = buffer.full or buffer.pos + m >= C
+            buffer.pos = int((buffer.pos + m) % C)
+            if buffer.tree is not None:
+                buffer.tree._prefix = None
+
+    def _set_leaves(self, seed_of: np.ndarray, where: np.ndarray, values: np.ndarray) -> None:
+        """Set leaf ``where[i]`` of tree ``seed_of[i]`` to ``values[i]`` and recompute the parents above them."""
+        flat = self._flat_nodes
+        offsets = self._offsets[:, 0][seed_of]
+        node = self.leaf0 + where
+        flat[offsets + node] = values
+        for _ in range(self.levels):
+            node = node >> 1
+            flat[offsets + node] = flat[offsets + 2 * node] + flat[offsets + 2 * node + 1]
+
+    def sample(self, rows: Sequence[int], batch_size: int, betas: np.ndarray) -> tuple[Batch, np.ndarray]:
+        """Minibatches of the buffers ``rows`` (beta ``betas[i]`` for ``rows[i]``): a Batch of (len(rows), B, ...)
+        tensors and the (len(rows), B) buffer indices, as each buffer's ``sample`` gives them."""
+        rows = list(rows)
+        sizes = np.array([self.buffers[r].size() for r in rows], dtype=np.int64)
+        if (sizes == 0).any():
+            raise ValueError("cannot sample from an empty replay buffer")
+        if self.trees is None:
+            indices = np.stack([self.buffers[r].rng.integers(0, int(size), size=batch_size)
+                                for r, size in zip(rows, sizes)])
+            weights = np.ones(indices.shape, dtype=np.float32)
+        else:
+            indices, probs = self._proportional(rows, batch_size, sizes)
+            raw = (sizes[:, None] * probs) ** (-np.asarray(betas, dtype=np.float64)[:, None])
+            weights = (raw / raw.max(axis=1, keepdims=True)).astype(np.float32)
+        return self._batch(rows, indices, weights), indices
+
+    def _proportional(self, rows: list[int], batch_size: int, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each buffer's ``_sample_proportional``, the descent through the trees done for all rows at once."""
+        assert self.trees is not None
+        nodes, top = self.nodes[rows], self.top
+        prefix = np.cumsum(nodes[:, top:2 * top], axis=1)
+        totals = prefix[:, -1]
+        draws = np.stack([self.buffers[r].rng.random(batch_size) for r in rows])
+        mass = (np.arange(batch_size) + draws) * (totals / batch_size)[:, None]
+        u = np.minimum(mass, np.nextafter(totals, 0.0)[:, None])
+        first = np.stack([np.minimum(np.searchsorted(prefix[i], u[i], side="right"), top - 1)
+                          for i in range(len(rows))])
+        lines = np.arange(len(rows))[:, None]
+        u = u - (prefix[lines, first] - nodes[lines, top + first])
+        np.maximum(u, 0.0, out=u)
+        node = top + first
+        flat, offsets = self._flat_nodes, self._offsets[rows]
+        for _ in range(self.levels):
+            left = 2 * node
+            left_sum = flat[offsets + left]
+            right = u >= left_sum
+            u -= left_sum * right
+            node = left + right
+        indices = node - self.leaf0
+        priorities = flat[offsets + self.leaf0 + indices]
+        bad = (priorities <= 0.0) | (indices >= sizes[:, None])
+        for i in np.flatnonzero(bad.any(axis=1)):  # rare: the buffer's own redraws, from its own generator
+            tree = self.trees[rows[i]]
+            assert tree is not None
+            tree._prefix = prefix[i]
+            for _ in range(64):
+                wrong = bad[i]
+                if not wrong.any():
+                    break
+                indices[i, wrong] = tree.find(self.buffers[rows[i]].rng.random(int(wrong.sum())) * totals[i])
+                priorities[i] = tree.get(indices[i])
+                bad[i] = (priorities[i] <= 0.0) | (indices[i] >= sizes[i])
+        return indices, priorities / totals[:, None]
+
+    def _batch(self, rows: list[int], indices: np.ndarray, weights: np.ndarray) -> Batch:
+        lines = np.asarray(rows)[:, None]
+        a = self.arrays
+        scalars = np.empty((*indices.shape, 4), dtype=np.float32)
+        scalars[..., 0] = a["rewards"][lines, indices]
+        scalars[..., 1] = a["dones"][lines, indices]
+        scalars[..., 2] = a["discounts"][lines, indices]
+        scalars[..., 3] = weights
+        columns = th.as_tensor(scalars, device=self.device)
+        return Batch(
+            th.as_tensor(a["observations"][lines, indices], device=self.device),
+            th.as_tensor(a["actions"][lines, indices], device=self.device),
+            th.as_tensor(a["next_observations"][lines, indices], device=self.device),
+            columns[..., 0:1], columns[..., 1:2], columns[..., 2:3], columns[..., 3:4],
+        )
+
+    def update_priorities(self, rows: Sequence[int], indices: np.ndarray, td_errors: np.ndarray) -> None:
+        """Each buffer's ``update_priorities`` for its row of ``indices`` and ``td_errors`` ((len(rows), B))."""
+        if self.trees is None:
+            return
+        rows = list(rows)
+        td = np.abs(np.asarray(td_errors, dtype=np.float64))
+        if not np.isfinite(td).all():  # the buffer's own error, for the first buffer that has one
+            i = int(np.flatnonzero(~np.isfinite(td).all(axis=1))[0])
+            self.buffers[rows[i]].update_priorities(indices[i], td[i])
+        first = self.buffers[rows[0]]
+        priorities = (td + first.prio_eps) ** first.alpha
+        flat, offsets = self._flat_nodes, self._offsets[rows]
+        node = self.leaf0 + np.asarray(indices, dtype=np.int64)
+        flat[offsets + node] = priorities
+        for _ in range(self.levels):
+            node >>= 1
+            flat[offsets + node] = flat[offsets + 2 * node] + flat[offsets + 2 * node + 1]
+        peaks = priorities.max(axis=1)
+        for i, r in enumerate(rows):
+            buffer = self.buffers[r]
+            buffer.max_priority = max(buffer.max_priority, float(peaks[i]))
+            buffer.tree._prefix = None  # type: ignore[union-attr]
