@@ -134,16 +134,15 @@ class PackedReplay:
     def _proportional(self, rows: list[int], batch_size: int, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each buffer's ``_sample_proportional``, the descent through the trees done for all rows at once."""
         assert self.trees is not None
-        nodes, top = self.nodes[rows], self.top
-        prefix = np.cumsum(nodes[:, top:2 * top], axis=1)
+        top, lines = self.top, np.asarray(rows)[:, None]
+        prefix = np.cumsum(self.nodes[lines, np.arange(top, 2 * top)], axis=1)
         totals = prefix[:, -1]
         draws = np.stack([self.buffers[r].rng.random(batch_size) for r in rows])
         mass = (np.arange(batch_size) + draws) * (totals / batch_size)[:, None]
         u = np.minimum(mass, np.nextafter(totals, 0.0)[:, None])
         first = np.stack([np.minimum(np.searchsorted(prefix[i], u[i], side="right"), top - 1)
                           for i in range(len(rows))])
-        lines = np.arange(len(rows))[:, None]
-        u = u - (prefix[lines, first] - nodes[lines, top + first])
+        u = u - (prefix[np.arange(len(rows))[:, None], first] - self.nodes[lines, top + first])
         np.maximum(u, 0.0, out=u)
         node = top + first
         flat, offsets = self._flat_nodes, self._offsets[rows]
