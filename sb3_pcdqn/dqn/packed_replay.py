@@ -137,11 +137,15 @@ class PackedReplay:
         top, lines = self.top, np.asarray(rows)[:, None]
         prefix = np.cumsum(self.nodes[lines, np.arange(top, 2 * top)], axis=1)
         totals = prefix[:, -1]
-        draws = np.stack([self.buffers[r].rng.random(batch_size) for r in rows])
+        draws = np.empty((len(rows), batch_size))
+        for i, r in enumerate(rows):
+            self.buffers[r].rng.random(out=draws[i])
         mass = (np.arange(batch_size) + draws) * (totals / batch_size)[:, None]
         u = np.minimum(mass, np.nextafter(totals, 0.0)[:, None])
-        first = np.stack([np.minimum(np.searchsorted(prefix[i], u[i], side="right"), top - 1)
-                          for i in range(len(rows))])
+        first = np.empty(u.shape, dtype=np.int64)
+        for i in range(len(rows)):
+            first[i] = np.searchsorted(prefix[i], u[i], side="right")
+        np.minimum(first, top - 1, out=first)
         u = u - (prefix[np.arange(len(rows))[:, None], first] - self.nodes[lines, top + first])
         np.maximum(u, 0.0, out=u)
         node = top + first
@@ -169,20 +173,22 @@ class PackedReplay:
         return indices, priorities / totals[:, None]
 
     def _batch(self, rows: list[int], indices: np.ndarray, weights: np.ndarray) -> Batch:
-        lines = np.asarray(rows)[:, None]
-        a = self.arrays
-        scalars = np.empty((*indices.shape, 4), dtype=np.float32)
-        scalars[..., 0] = a["rewards"][lines, indices]
-        scalars[..., 1] = a["dones"][lines, indices]
-        scalars[..., 2] = a["discounts"][lines, indices]
+        a, (S, B) = self.arrays, indices.shape
+        flat = (np.asarray(rows, dtype=np.int64)[:, None] * self.buffers[0].buffer_size + indices).reshape(-1)
+        scalars = np.empty((S, B, 4), dtype=np.float32)
+        scalars[..., 0] = a["rewards"].reshape(-1).take(flat).reshape(S, B)
+        scalars[..., 1] = a["dones"].reshape(-1).take(flat).reshape(S, B)
+        scalars[..., 2] = a["discounts"].reshape(-1).take(flat).reshape(S, B)
         scalars[..., 3] = weights
         columns = th.as_tensor(scalars, device=self.device)
-        return Batch(
-            th.as_tensor(a["observations"][lines, indices], device=self.device),
-            th.as_tensor(a["actions"][lines, indices], device=self.device),
-            th.as_tensor(a["next_observations"][lines, indices], device=self.device),
-            columns[..., 0:1], columns[..., 1:2], columns[..., 2:3], columns[..., 3:4],
-        )
+
+        def rows_of(name: str) -> th.Tensor:
+            array = a[name]
+            taken = array.reshape(-1, *array.shape[2:]).take(flat, axis=0)
+            return th.as_tensor(taken.reshape(S, B, *array.shape[2:]), device=self.device)
+
+        return Batch(rows_of("observations"), rows_of("actions"), rows_of("next_observations"),
+                     columns[..., 0:1], columns[..., 1:2], columns[..., 2:3], columns[..., 3:4])
 
     def update_priorities(self, rows: Sequence[int], indices: np.ndarray, td_errors: np.ndarray) -> None:
         """Each buffer's ``update_priorities`` for its row of ``indices`` and ``td_errors`` ((len(rows), B))."""
