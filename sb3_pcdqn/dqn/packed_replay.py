@@ -36,9 +36,14 @@ class PackedReplay:
                 raise ValueError("packed replay buffers need the same capacity, spaces and priority settings")
         self.buffers = list(buffers)
         self.device = first.device
-        self.arrays = {name: np.stack([getattr(b, name) for b in buffers]) for name in _ARRAYS}
+        self.arrays = {}
+        for name in _ARRAYS:  # zeros are mapped lazily; only the rows a buffer holds are copied
+            shape, dtype = getattr(first, name).shape, getattr(first, name).dtype
+            self.arrays[name] = np.zeros((len(buffers), *shape), dtype=dtype)
         for row, buffer in enumerate(buffers):
+            used = buffer.size()
             for name in _ARRAYS:
+                self.arrays[name][row, :used] = getattr(buffer, name)[:used]
                 setattr(buffer, name, self.arrays[name][row])
         self.trees = [b.tree for b in buffers] if first.prioritized else None
         if self.trees is not None:
@@ -159,7 +164,7 @@ class PackedReplay:
         indices = node - self.leaf0
         priorities = flat[offsets + self.leaf0 + indices]
         bad = (priorities <= 0.0) | (indices >= sizes[:, None])
-        for i in np.flatnonzero(bad.any(axis=1)):  # rare: the buffer's own redraws, from its own generator
+        for i in np.flatnonzero(bad.any(axis=1)).tolist():  # rare: the buffer's own redraws, from its own generator
             tree = self.trees[rows[i]]
             assert tree is not None
             tree._prefix = prefix[i]

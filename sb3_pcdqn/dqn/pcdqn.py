@@ -253,7 +253,7 @@ class PCDQN(TrialBudgetMixin, DQN):
     def _finish_training(self, gradient_steps: int, losses: list[float]) -> None:
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/loss", float(np.mean(losses)))
+        self.logger.record("train/loss", sum(losses) / len(losses))
         self.logger.record("train/beta", self.beta)
 
     def _autograd_step(self, batch: Batch) -> tuple[float, th.Tensor]:
