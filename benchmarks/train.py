@@ -271,6 +271,15 @@ def _explain_ratio(result: dict[str, Any]) -> str:
     )
 
 
+def _explain_packed(result: dict[str, Any]) -> str:
+    """What a pack still pays per seed."""
+    return (
+        "A pack pays once per step for the env, the greedy pass and the gradient step's calls, but the"
+        " matrix products of that step grow with the seeds, and every seed still runs its own Python"
+        " bookkeeping each step (exploration draws, episode statistics, schedules, loss checks)."
+    )
+
+
 DECLARATION = Declaration(
     order=30,
     quick_args=("--timesteps", "1100", "--wide-timesteps", "1100", "--repeats", "1", "--pack-trials", "5"),
@@ -291,6 +300,7 @@ DECLARATION = Declaration(
             ">=",
             4.0,
             "{:.2f}x",
+            explain=_explain_packed,
         ),
     ),
 )
