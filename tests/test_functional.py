@@ -17,13 +17,6 @@ from sb3_pcdqn.dqn.policies import DuelingHead
 OBS, ACTIONS = 5, 4
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    n = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(n)
-
 
 def _head(net_arch: list[int], dueling: bool, seed: int) -> DuelingHead:
     th.manual_seed(seed)

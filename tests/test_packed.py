@@ -16,13 +16,6 @@ TASK = dict(size=8, n_agents=2, n_mines=3)
 ALGO = dict(learning_starts=100, batch_size=16, target_update_interval=200, net_arch=[16])
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    n = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(n)
-
 
 def _build(seed: int, worlds: int = 1, **algo) -> PCDQN:
     env = make_minefield_vec_env(n_worlds=worlds, seed=seed, **TASK)
