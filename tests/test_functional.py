@@ -17,7 +17,6 @@ from sb3_pcdqn.dqn.policies import DuelingHead
 OBS, ACTIONS = 5, 4
 
 
-
 def _head(net_arch: list[int], dueling: bool, seed: int) -> DuelingHead:
     th.manual_seed(seed)
     return DuelingHead(OBS, ACTIONS, net_arch, [], nn.ReLU, dueling)

@@ -16,7 +16,6 @@ TASK = dict(size=8, n_agents=2, n_mines=3)
 ALGO = dict(learning_starts=100, batch_size=16, target_update_interval=200, net_arch=[16])
 
 
-
 def _build(seed: int, worlds: int = 1, **algo) -> PCDQN:
     env = make_minefield_vec_env(n_worlds=worlds, seed=seed, **TASK)
     return LEARNERS["pcdqn"].build({**ALGO, **algo}, env, seed, device="cpu")  # type: ignore[return-value]
