@@ -11,7 +11,7 @@ from torch import nn
 
 from sb3_pcdqn import PCDQN, make_minefield_vec_env
 from sb3_pcdqn.dqn.flat import FlatPolicies, layout_of
-from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, gradient_step, q_values, td_loss
+from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, gradient_step, td_loss
 from sb3_pcdqn.dqn.policies import DuelingHead
 
 OBS, ACTIONS = 5, 4
@@ -131,15 +131,6 @@ def test_adam_rows_take_their_own_learning_rate() -> None:
     th.testing.assert_close(params[0], th.full((3,), -0.1))
     th.testing.assert_close(params[1], th.zeros(3))
     th.testing.assert_close(adam.steps, th.tensor([1.0, 1.0]))
-
-
-def test_q_values_of_rows_and_of_a_stack_agree() -> None:
-    layout = _layout([8], True)
-    flat = _flat([_head([8], True, 3)], layout)
-    x = th.randn(7, OBS)
-    rows = q_values(layout, flat.columns, x, layout.mixer())
-    stacked = q_values(layout, flat.columns, x.unsqueeze(0), layout.mixer())[0]
-    th.testing.assert_close(rows, stacked)
 
 
 # ------------------------------------------------------------------------------------------ binding

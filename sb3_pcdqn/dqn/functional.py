@@ -126,17 +126,9 @@ def q_values(layout: Layout, params: Sequence[th.Tensor], x: th.Tensor, mixer: t
 
     ``params`` are a :class:`FlatModels`' ``columns``. The layers run feature-major, ``h^T = W h^T + b``
     on (S, features, B) activations (faster for the narrow head than the row-major product); the kept
-    inputs are in that layout. A 2-D ``x`` (B, in) is one model's rows (S = 1) and gives (B, A), by
-    row-major products (faster for a few rows).
+    inputs are in that layout.
     """
     last = len(params) // 2 - 1
-    if x.dim() == 2:
-        h = x
-        for i in range(last + 1):
-            h = F.linear(h, params[2 * i][0], params[2 * i + 1][0, :, 0])
-            if i < last:
-                h = h.relu_()
-        return h if mixer is None else th.mm(h, mixer)
     h = x.transpose(1, 2)
     for i in range(last + 1):
         if keep is not None:

@@ -37,7 +37,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, sb3_n_step_warning_ignored
 from sb3_pcdqn.dqn.flat import FlatPolicies
-from sb3_pcdqn.dqn.functional import Batch, q_values, td_loss
+from sb3_pcdqn.dqn.functional import Batch, td_loss
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
 from sb3_pcdqn.dqn.trials import Q_LIMIT, TrialBudgetMixin
 from sb3_pcdqn.errors import DivergenceError
@@ -329,6 +329,4 @@ class PCDQN(TrialBudgetMixin, DQN):
         """argmax_a Q(s, a) of every row through the flat-bound network (:func:`~.functional.q_values`)."""
         flat = self._flat
         assert flat is not None
-        with th.no_grad():
-            x = th.as_tensor(observation, device=self.device).float().unsqueeze(0)  # stacked, as a pack's pass
-            return q_values(flat.layout, flat.online.columns, x, flat.mixer)[0].argmax(dim=1).cpu().numpy()
+        return flat.greedy(observation)[0]  # the stacked pass a pack runs, so a pack's actions are these
