@@ -128,8 +128,8 @@ class FlatPolicies:
             x = th.as_tensor(observations, device=self.online.flat.device).float().view(S, -1, self.layout.sizes[0])
             return q_values(self.layout, self.online.columns, x, self.mixer).argmax(dim=2).cpu().numpy()
 
-    def sync_optimizer(self) -> None:
-        """Write Adam's step counts into each ``optimizer.state`` (its moments are views already)."""
-        for row, policy in enumerate(self.policies):
-            for param in self.params[row]:
-                policy.optimizer.state[param]["step"] = self.adam.steps[row].clone()
+    def sync_optimizer(self, row: int | None = None) -> None:
+        """Write Adam's step counts into each ``optimizer.state`` (or policy ``row``'s; the moments are views)."""
+        for r in range(len(self.policies)) if row is None else (row,):
+            for param in self.params[r]:
+                self.policies[r].optimizer.state[param]["step"] = self.adam.steps[r].clone()

@@ -98,10 +98,9 @@ class PackedPCDQN:
             model._flat = None  # the pack steps them; a later learn() binds each on its own again
         self._binding = binding
         self._replay = PackedReplay([model.replay_buffer for model in self.models])
-        self._storing: list[int] = []
         collected = 0
         while not all(seed.done for seed in self.seeds):
-            actions = self._actions(binding, obs)
+            actions = self._actions(obs)
             stepped, rewards, dones, infos = self.env.step(actions)
             new_obs = np.asarray(stepped)
             next_obs = new_obs.copy()
@@ -109,11 +108,9 @@ class PackedPCDQN:
                 terminal = infos[i].get("terminal_observation")
                 if terminal is not None:
                     next_obs[i] = terminal
-            self._storing = []
-            for s, seed in enumerate(self.seeds):
-                if not seed.done:
-                    self._after_step(s, seed, actions, new_obs, rewards, dones, infos, on_finish)
-            self._replay.store(self._storing, obs, next_obs, actions, rewards, dones, infos)
+            storing = [s for s, seed in enumerate(self.seeds)
+                       if not seed.done and self._after_step(s, seed, actions, new_obs, dones, infos, on_finish)]
+            self._replay.store(storing, obs, next_obs, actions, rewards, dones, infos)  # as _store_transition
             collected += 1
             obs = new_obs
             if on_step is not None and not on_step():
@@ -131,7 +128,7 @@ class PackedPCDQN:
         return self.seeds
 
     # ------------------------------------------------------------------ collecting
-    def _actions(self, binding: FlatPolicies, obs: np.ndarray) -> np.ndarray:
+    def _actions(self, obs: np.ndarray) -> np.ndarray:
         """Every seed's actions, as ``_sample_action`` draws them alone; greedy rows from one stacked pass."""
         n = self.slots
         actions = np.zeros(len(self.models) * n, dtype=np.int64)
@@ -148,15 +145,16 @@ class PackedPCDQN:
                 actions[part] = randoms
                 continue
             if greedy is None:
-                greedy = binding.greedy(obs)
+                greedy = self._binding.greedy(obs)
             actions[part] = greedy[s]
             if randoms is not None:
                 actions[part][explore] = randoms
         return actions
 
-    def _after_step(self, s: int, seed: SeedRun, actions: np.ndarray, new_obs: np.ndarray, rewards: np.ndarray,
-                    dones: np.ndarray, infos: list[dict], on_finish: Callable[[int, SeedRun], None] | None) -> None:
-        """One seed's share of a step, in ``collect_rollouts``' order (its stop check comes first)."""
+    def _after_step(self, s: int, seed: SeedRun, actions: np.ndarray, new_obs: np.ndarray, dones: np.ndarray,
+                    infos: list[dict], on_finish: Callable[[int, SeedRun], None] | None) -> bool:
+        """One seed's share of a step, in ``collect_rollouts``' order (its stop check comes first); returns
+        whether the seed stores the step's transitions (not on the step it stops)."""
         n, model = self.slots, seed.model
         part = slice(s * n, (s + 1) * n)
         seed_infos = infos[part]
@@ -166,9 +164,8 @@ class PackedPCDQN:
             seed.records.append(replace(record, index=len(seed.records), world=record.world - base))
         if model.trials_done >= model._total_trials:  # type: ignore[operator]  # the budget was reached
             self._finish(s, seed, on_finish)
-            return
+            return False
         model._update_info_buffer(seed_infos, dones[part])
-        self._storing.append(s)  # stored for all seeds at once, after this step (as _store_transition stores)
         model._last_original_obs, model._last_obs = model._last_obs, new_obs[part]
         model._update_current_progress_remaining(model.num_timesteps, model._total_timesteps)
         model._on_step()
@@ -177,10 +174,11 @@ class PackedPCDQN:
                 model._episode_num += 1
                 if model._episode_num % 4 == 0:  # learn()'s default log_interval
                     model.dump_logs()
+        return True
 
     def _finish(self, s: int, seed: SeedRun, on_finish: Callable[[int, SeedRun], None] | None) -> None:
         seed.done = True
-        self._binding.sync_optimizer()
+        self._binding.sync_optimizer(s)
         if on_finish is not None:
             on_finish(s, seed)
 

@@ -175,6 +175,19 @@ def pack_key(run: RunConfig) -> tuple[str, str] | None:
     return run.learner, json.dumps(data, sort_keys=True, default=str)
 
 
+def build_pack(runs: list[RunConfig], device: str = "auto", tensorboard_log: str | None = None) -> Any:
+    """A :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` of ``runs`` (one config, several seeds): each run's
+    model as :func:`build_model` builds it, on one env of the runs' seed groups."""
+    from sb3_pcdqn.dqn.packed import PackedPCDQN
+
+    first = runs[0]
+    models = [build_model(run, make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env),
+                          device=device, tensorboard_log=tensorboard_log) for run in runs]
+    env = make_minefield_vec_env(n_worlds=first.train.n_worlds * len(runs), seed=[r.seed for r in runs],
+                                 **first.env)
+    return PackedPCDQN(models, env)  # type: ignore[arg-type]
+
+
 def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
              tensorboard_log: str | None = None) -> dict[str, dict[str, Any] | Exception]:
     """Train ``runs`` (one config, several seeds) together in this process, each into its folder.
@@ -189,8 +202,6 @@ def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
 
     import torch
 
-    from sb3_pcdqn.dqn.packed import PackedPCDQN
-
     torch.set_num_threads(1)
     for run_dir in run_dirs:
         if run_dir.exists():
@@ -203,11 +214,7 @@ def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
             write_atomic(run_dir / "config.yaml", yaml.safe_dump(run.to_dict(), sort_keys=False))
         started = datetime.now(timezone.utc)
         t0 = time.perf_counter()
-        first = runs[0]
-        models = [build_model(run, make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env),
-                              device=device, tensorboard_log=tensorboard_log) for run in runs]
-        env = make_minefield_vec_env(n_worlds=first.train.n_worlds * len(runs), seed=[r.seed for r in runs],
-                                     **first.env)
+        pack = build_pack(runs, device=device, tensorboard_log=tensorboard_log)
 
         def finished(position: int, seed: Any) -> None:
             run, run_dir = runs[position], run_dirs[position]
@@ -217,8 +224,7 @@ def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
             else:
                 results[run.run_id] = _write_outputs(run, run_dir, seed.model, seed.records, started, t0)
 
-        PackedPCDQN(models, env).learn(first.train.trials, on_finish=finished,  # type: ignore[arg-type]
-                                       tb_log_names=[run.run_id for run in runs])
+        pack.learn(runs[0].train.trials, on_finish=finished, tb_log_names=[run.run_id for run in runs])
     except Exception as err:  # the pack failed: its unfinished runs leave no folder behind
         for run, run_dir in zip(runs, run_dirs):
             if run.run_id not in results:

@@ -48,7 +48,7 @@ from sb3_pcdqn.dqn.trials import TrialRecorder
 from sb3_pcdqn.envs.records import finished_trials, outcome_rates
 from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, StorageError, SurplusTrial, TuneError
 from sb3_pcdqn.experiments.files import remove_temporaries
-from sb3_pcdqn.experiments.runner import build_model, pack_key
+from sb3_pcdqn.experiments.runner import build_model, build_pack, pack_key
 from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_for
 from sb3_pcdqn.experiments.tune_config import TuneConfig, apply_values, load_tune
 from sb3_pcdqn.experiments.tune_report import write_outputs
@@ -118,14 +118,7 @@ def _packed_objective(trial: optuna.Trial, tune: TuneConfig, base: Any) -> float
     objective (all of seed 0's, then seed 1's, ...): a seed's reports wait until the seeds before it are
     done, so the trial is pruned, fails or completes exactly as it does when its seeds train one by one.
     """
-    from sb3_pcdqn.dqn.packed import PackedPCDQN
-    from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-
-    runs = [replace(base, seed=seed) for seed in tune.seeds]
-    models = [build_model(run, make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env))
-              for run in runs]
-    env = make_minefield_vec_env(n_worlds=base.train.n_worlds * len(runs), seed=list(tune.seeds), **base.env)
-    pack = PackedPCDQN(models, env)  # type: ignore[arg-type]
+    pack = build_pack([replace(base, seed=seed) for seed in tune.seeds])
     reports = _OrderedReports(trial, base.train.interval, base.train.trials // base.train.interval, pack.seeds)
     pack.learn(base.train.trials, on_step=reports.step)
     reports.step()  # seeds that finished on the last step
