@@ -11,7 +11,7 @@ from torch import nn
 
 from sb3_pcdqn import PCDQN, make_minefield_vec_env
 from sb3_pcdqn.dqn.flat import FlatPolicies, layout_of
-from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, gradient_step, td_loss
+from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, Workspace, gradient_step, td_loss
 from sb3_pcdqn.dqn.policies import DuelingHead
 
 OBS, ACTIONS = 5, 4
@@ -120,6 +120,27 @@ def test_a_stacked_model_does_not_depend_on_the_others() -> None:
         runs[members] = (online.flat[members.index(1)].clone(), th.stack(losses))
     assert th.equal(runs[(0, 1, 2)][0], runs[(1,)][0])
     assert th.equal(runs[(0, 1, 2)][1], runs[(1,)][1])
+
+
+@pytest.mark.parametrize("double_q", [True, False])
+def test_a_workspace_changes_no_bit(double_q) -> None:
+    """Steps writing their intermediates into kept buffers equal steps that allocate them, bit for bit,
+    also when the batch size changes between steps (the buffers are made again)."""
+    layout = _layout([16, 8], True)
+    runs = []
+    for workspace in (None, Workspace()):
+        online = _flat([_head([16, 8], True, s) for s in range(2)], layout)
+        target = _flat([_head([16, 8], True, 10 + s) for s in range(2)], layout)
+        grads = FlatModels.zeros(layout, 2)
+        adam = Adam(online.flat, grads.flat)
+        losses = []
+        for step, rows in enumerate((32, 32, 12, 32)):
+            out = gradient_step(layout, online, target, grads, adam, _batch(2, rows, step), np.full(2, 3e-3),
+                                double_q, 1.0, layout.mixer(), layout.picker(), workspace=workspace)
+            losses.append(th.cat([out.loss, out.td_error.reshape(-1)]))
+        runs.append((online.flat.clone(), th.cat(losses)))
+    assert th.equal(runs[0][0], runs[1][0])
+    assert th.equal(runs[0][1], runs[1][1])
 
 
 def test_adam_rows_take_their_own_learning_rate() -> None:

@@ -22,7 +22,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from torch import nn
 
-from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, Step, gradient_step, q_values
+from sb3_pcdqn.dqn.functional import Adam, Batch, FlatModels, Layout, Step, Workspace, gradient_step, q_values
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy, DuelingQNetwork
 
 _ADAM_DEFAULTS_OFF = {"weight_decay": 0, "amsgrad": False, "maximize": False, "differentiable": False}
@@ -96,6 +96,7 @@ class FlatPolicies:
                     "exp_avg_sq": moments[1].views[j][row],
                 }
         self.mixer, self.picker = layout.mixer(device), layout.picker(device)
+        self.workspace = Workspace()
 
     @classmethod
     def bind(cls, policies: Sequence[Any]) -> FlatPolicies | None:
@@ -119,14 +120,15 @@ class FlatPolicies:
         ``rows`` (default all) are the rows whose Adam state moves; the others keep theirs.
         """
         return gradient_step(self.layout, self.online, self.target, self.grads, self.adam, batch, lr, double_q,
-                             max_grad_norm, self.mixer, self.picker, rows)
+                             max_grad_norm, self.mixer, self.picker, rows, self.workspace)
 
     def greedy(self, observations: np.ndarray) -> np.ndarray:
         """argmax_a Q(s, a) of every slot, (S, slots): row s of ``observations`` (S * slots, D) by network s."""
         S = len(self.policies)
         with th.no_grad():
             x = th.as_tensor(observations, device=self.online.flat.device).float().view(S, -1, self.layout.sizes[0])
-            return q_values(self.layout, self.online.columns, x, self.mixer).argmax(dim=2).cpu().numpy()
+            q = q_values(self.layout, self.online.columns, x, self.mixer, None, self.workspace, "greedy")
+            return q.contiguous().argmax(dim=2).cpu().numpy()  # (argmax over a strided axis is slow)
 
     def sync_optimizer(self, row: int | None = None) -> None:
         """Write Adam's step counts into each ``optimizer.state`` (or policy ``row``'s; the moments are views)."""

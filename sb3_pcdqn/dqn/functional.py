@@ -120,20 +120,40 @@ class Step(NamedTuple):
     td_error: th.Tensor
 
 
+class Workspace:
+    """Output buffers for a step's large intermediates (the hidden activations and their gradients), kept
+    from one step to the next: at (S, 256, 2B) floats, allocating and freeing them every step costs more
+    than some of the products that fill them. A buffer is made again when its shape changes."""
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, th.Tensor] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], like: th.Tensor) -> th.Tensor:
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.shape != shape or buffer.dtype != like.dtype or buffer.device != like.device:
+            buffer = self._buffers[name] = th.empty(shape, dtype=like.dtype, device=like.device)
+        return buffer
+
+
 def q_values(layout: Layout, params: Sequence[th.Tensor], x: th.Tensor, mixer: th.Tensor | None,
-             keep: list[th.Tensor] | None = None) -> th.Tensor:
+             keep: list[th.Tensor] | None = None, workspace: Workspace | None = None, name: str = "") -> th.Tensor:
     """Q-values (S, B, A) of inputs ``x`` (S, B, in); ``keep`` collects each layer's input for the backward.
 
     ``params`` are a :class:`FlatModels`' ``columns``. The layers run feature-major, ``h^T = W h^T + b``
     on (S, features, B) activations (faster for the narrow head than the row-major product); the kept
-    inputs are in that layout.
+    inputs are in that layout. With a ``workspace``, the hidden activations are written to its buffers
+    ``name + i`` (valid until the next call with that name).
     """
     last = len(params) // 2 - 1
     h = x.transpose(1, 2)
     for i in range(last + 1):
         if keep is not None:
             keep.append(h)
-        h = th.baddbmm(params[2 * i + 1], params[2 * i], h)
+        if workspace is not None and i < last:
+            out = workspace.get(f"{name}{i}", (h.shape[0], params[2 * i].shape[1], h.shape[2]), h)
+            h = th.baddbmm(params[2 * i + 1], params[2 * i], h, out=out)
+        else:
+            h = th.baddbmm(params[2 * i + 1], params[2 * i], h)
         if i < last:
             h = h.relu_()
     return h.transpose(1, 2) if mixer is None else th.matmul(mixer.T, h).transpose(1, 2)
@@ -148,7 +168,8 @@ def td_loss(current: th.Tensor, next_target: th.Tensor, next_online: th.Tensor |
     """
     with th.no_grad():
         if next_online is not None:
-            next_q = next_target.gather(-1, next_online.argmax(dim=-1, keepdim=True))
+            # argmax over a strided last axis (the feature-major layout) is 5x slower than over a copy
+            next_q = next_target.gather(-1, next_online.contiguous().argmax(dim=-1, keepdim=True))
         else:
             next_q = next_target.amax(dim=-1, keepdim=True)
         target = th.addcmul(batch.rewards, (1.0 - batch.dones) * batch.discounts, next_q)
@@ -163,23 +184,32 @@ def loss_gradient(td_error: th.Tensor, weights: th.Tensor) -> th.Tensor:
 
 
 def backward(params: Sequence[th.Tensor], inputs: Sequence[th.Tensor], grad_out: th.Tensor,
-             grads: Sequence[th.Tensor]) -> None:
+             grads: Sequence[th.Tensor], workspace: Workspace | None = None) -> None:
     """Write d loss / d params into ``grads`` (a :class:`FlatModels`' ``columns``), given d loss / d head output.
 
     ``inputs`` are the layer inputs :func:`q_values` kept (feature-major, for the rows the loss saw); a
-    hidden layer's output is the next layer's input, so its ReLU mask is ``inputs[i + 1] > 0``.
+    hidden layer's output is the next layer's input, so its ReLU mask is ``inputs[i + 1] > 0``. With a
+    ``workspace``, the hidden layers' gradients are written to its buffers ``"grad" + i``.
     """
     g = grad_out.transpose(1, 2)
     for i in range(len(params) // 2 - 1, -1, -1):
         th.bmm(g, inputs[i].transpose(1, 2), out=grads[2 * i])
         th.sum(g, dim=2, keepdim=True, out=grads[2 * i + 1])
         if i:
-            g = _relu_backward(th.bmm(params[2 * i].transpose(1, 2), g), inputs[i])
+            weight = params[2 * i].transpose(1, 2)
+            if workspace is None:
+                g = _relu_backward(th.bmm(weight, g), inputs[i])
+            else:
+                out = workspace.get(f"grad{i}", (g.shape[0], weight.shape[1], g.shape[2]), g)
+                g = _relu_backward(th.bmm(weight, g, out=out), inputs[i], out)
 
 
-def _relu_backward(grad: th.Tensor, output: th.Tensor) -> th.Tensor:
-    """``grad * (output > 0)`` in one kernel (autograd's for ReLU; a compare and a multiply take 5x longer)."""
-    return th.ops.aten.threshold_backward(grad, output, 0.0)
+def _relu_backward(grad: th.Tensor, output: th.Tensor, out: th.Tensor | None = None) -> th.Tensor:
+    """``grad * (output > 0)`` in one kernel (autograd's for ReLU; a compare and a multiply take 5x longer);
+    ``out`` may be ``grad`` itself."""
+    if out is None:
+        return th.ops.aten.threshold_backward(grad, output, 0.0)
+    return th.ops.aten.threshold_backward.grad_input(grad, output, 0.0, grad_input=out)
 
 
 def clip_grad_norm(grads: th.Tensor, max_norm: float) -> th.Tensor:
@@ -237,29 +267,36 @@ class Adam:
 
 def gradient_step(layout: Layout, online: FlatModels, target: FlatModels, grads: FlatModels, adam: Adam,
                   batch: Batch, lr: np.ndarray, double_q: bool, max_grad_norm: float,
-                  mixer: th.Tensor | None, picker: th.Tensor, rows: np.ndarray | None = None) -> Step:
+                  mixer: th.Tensor | None, picker: th.Tensor, rows: np.ndarray | None = None,
+                  workspace: Workspace | None = None) -> Step:
     """One gradient step of every model on its own minibatch; updates ``online`` and ``adam`` in place.
 
     ``adam`` updates ``online.flat`` from ``grads.flat``; with ``rows`` only those models are updated (the
     others' losses and TD errors are still computed).
 
-    ``mixer`` and ``picker`` are ``layout.mixer()`` and ``layout.picker()``, made once by the caller.
+    ``mixer`` and ``picker`` are ``layout.mixer()`` and ``layout.picker()``, made once by the caller; a
+    ``workspace`` (:class:`Workspace`, kept by the caller) holds the large intermediates between steps.
     """
     with th.no_grad():
-        B = batch.observations.shape[1]
-        next_target = q_values(layout, target.columns, batch.next_observations, mixer)
+        S, B = batch.observations.shape[:2]
+        next_target = q_values(layout, target.columns, batch.next_observations, mixer, None, workspace, "target")
         inputs: list[th.Tensor] = []
         if double_q:  # one pass of the online network over s and s' together
-            both = q_values(layout, online.columns, th.cat([batch.observations, batch.next_observations], dim=1),
-                            mixer, inputs)
+            pair = [batch.observations, batch.next_observations]
+            if workspace is None:
+                x = th.cat(pair, dim=1)
+            else:
+                x = th.cat(pair, dim=1, out=workspace.get("pair", (S, 2 * B, layout.sizes[0]), batch.observations))
+            both = q_values(layout, online.columns, x, mixer, inputs, workspace, "online")
             q, next_online = both[:, :B], both[:, B:]
             inputs = [h[:, :, :B] for h in inputs]
         else:
-            q, next_online = q_values(layout, online.columns, batch.observations, mixer, inputs), None
+            q = q_values(layout, online.columns, batch.observations, mixer, inputs, workspace, "online")
+            next_online = None
         current = q.gather(-1, batch.actions)
         loss, td_error, _ = td_loss(current, next_target, next_online, batch)
         grad_q = loss_gradient(td_error, batch.weights)
-        backward(online.columns, inputs, grad_q * picker[batch.actions.squeeze(-1)], grads.columns)
+        backward(online.columns, inputs, grad_q * picker[batch.actions.squeeze(-1)], grads.columns, workspace)
         clip_grad_norm(grads.flat, max_grad_norm)
         adam.step(lr, rows)
     return Step(loss, td_error.squeeze(-1))
