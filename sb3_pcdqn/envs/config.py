@@ -37,6 +37,7 @@ ID_ENCODINGS = ("onehot", "scalar")
 DEPOSIT_MODES = ("arrival", "trail")
 ATTRACTOR_RULES = ("argmax", "proportional")
 ATTRACTOR_REWARDS = ("paper", "potential")
+REWARDS = ("paper", "shaped")
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,13 @@ class MinefieldConfig:
         an agent holds an attractor; ``"potential"``: the potential-based form
         ``potential_gamma * Phi(s') - Phi(s)`` with Phi = beta / max(1, d) (0 without an attractor or
         off the field), which cannot change which policy is optimal (see :mod:`.sim`).
-    :param potential_gamma: the discount of the potential-based form; set it to the learner's gamma.
+    :param potential_gamma: the discount of the potential-based terms; set it to the learner's gamma (a grid
+        run does, unless its ``env`` sets it).
+    :param reward: ``"paper"``: eq. 11-14 as the paper writes them (r_attractor as ``attractor_reward`` says);
+        ``"shaped"``: the form whose optimum is to arrive: r_range and r_attractor as potential-based
+        shaping with a potential of 0 once an agent has arrived, hit a mine or collided, and r_turn,
+        r_close and r_stop divided by ``max_steps``, so that their weights bound what a whole trial can
+        cost (docs/environment.md, "The shaped reward"); ``attractor_reward`` is not read.
     """
 
     size: int = 16
@@ -105,6 +112,7 @@ class MinefieldConfig:
     attractor_rule: str = "argmax"
     attractor_reward: str = "paper"
     potential_gamma: float = 0.99
+    reward: str = "paper"
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> MinefieldConfig:
@@ -178,6 +186,35 @@ class MinefieldConfig:
         _choice("attractor_rule", self.attractor_rule, ATTRACTOR_RULES)
         _choice("attractor_reward", self.attractor_reward, ATTRACTOR_REWARDS)
         _real_in("potential_gamma", self.potential_gamma, 0.0, 1.0, "[0, 1]")
+        _choice("reward", self.reward, REWARDS)
+        if self.reward == "shaped":
+            self._check_shaped_bounds()
+
+    def _check_shaped_bounds(self) -> None:
+        """The two inequalities that make arriving the best outcome of a trial under ``reward="shaped"``
+        (derived in docs/environment.md, "The shaped reward"): the most a trial's step costs can add up
+        to, ``turn_penalty + stop_penalty + sigma``, must stay below the least an arrival is worth
+        against a time-out at the attractor (discounted), and below what separates arriving from failing
+        once the potential terms' undiscounted slack is counted."""
+        costs = self.turn_penalty + self.stop_penalty + self.sigma
+        beta = self.beta if self.pheromone else 0.0
+        gamma, steps = self.potential_gamma, self.max_steps
+        least_arrival = gamma ** (steps - 1) * (1.0 - beta)
+        if not costs < least_arrival:
+            raise ValueError(
+                f"reward='shaped' needs turn_penalty + stop_penalty + sigma ({costs:.4g}, the most a trial's step "
+                f"costs add up to) below potential_gamma ** (max_steps - 1) * (1 - beta) ({least_arrival:.4g}, the "
+                "least an arrival is worth against a time-out); lower those weights, max_steps or beta, or raise "
+                "potential_gamma"
+            )
+        slack = (1.0 - gamma) * (steps - 1) * (self.lambda_ + beta)
+        if not costs + slack < 2.0:
+            raise ValueError(
+                f"reward='shaped' needs turn_penalty + stop_penalty + sigma + (1 - potential_gamma) * (max_steps - 1)"
+                f" * (lambda_ + beta) ({costs + slack:.4g}) below 2, the gap between arriving and failing, so that "
+                "no undiscounted trial sum of a failure beats an arrival; lower those weights or max_steps, or "
+                "raise potential_gamma"
+            )
 
 
 def check_n_worlds(n_worlds: Any, config: MinefieldConfig) -> int:

@@ -454,6 +454,7 @@ class MinefieldCore:
         K, N, S, P = self.n_worlds, self.N, self.S, self.P
         actions = np.asarray(actions).reshape(K, N).astype(np.int64)
         was_active = self.active
+        x0, y0 = self.x, self.y  # the cells before the move (the arrays are replaced, not written)
 
         # 1. move (simultaneously); off-field moves are not made
         if c.actions == "compass8":
@@ -510,18 +511,37 @@ class MinefieldCore:
         self._grid_flat[cells[still]] = _AGENT
         sonar = self.sonar(cells=cells)
 
-        # 5. shaped reward, eq. 11-13
-        dx = self.x[:, :, None] - self.target_x[:, None, :]
-        dy = self.y[:, :, None] - self.target_y[:, None, :]
-        near = np.sqrt((dx * dx + dy * dy).min(axis=2))  # (K, N) distance to the nearest target
-        n_on = np.maximum(still.sum(axis=1), 1)
-        r_range = self._range_coef * (near * still).sum(axis=1) / n_on  # (K,)
-        shaped = r_range[:, None] + self._turn_coef * turn_steps - c.sigma * sonar.max(axis=0)
-        if c.stop_penalty:
-            shaped -= c.stop_penalty * stopped
-        reward = np.where(still, shaped, 0.0).astype(np.float32)
-        reward[arrived] = 1.0
-        reward[hit | collided] = -1.0
+        # 5. reward, eq. 11-13 (reward="paper") or the shaped form
+        if c.reward == "paper":
+            dx = self.x[:, :, None] - self.target_x[:, None, :]
+            dy = self.y[:, :, None] - self.target_y[:, None, :]
+            near = np.sqrt((dx * dx + dy * dy).min(axis=2))  # (K, N) distance to the nearest target
+            n_on = np.maximum(still.sum(axis=1), 1)
+            r_range = self._range_coef * (near * still).sum(axis=1) / n_on  # (K,)
+            shaped = r_range[:, None] + self._turn_coef * turn_steps - c.sigma * sonar.max(axis=0)
+            if c.stop_penalty:
+                shaped -= c.stop_penalty * stopped
+            reward = np.where(still, shaped, 0.0).astype(np.float32)
+        else:
+            reward = self._shaped_reward(x0, y0, was_active, still, turn_steps, stopped, sonar)
+        reward[arrived] += 1.0
+        reward[hit | collided] -= 1.0
         if timed_out.any():  # the survivors leave the field at the time limit
             self._grid_flat[cells[timed_out]] = 0
         return StepResult(was_active, out, world_done, reward, still, sonar)
+
+    def _shaped_reward(self, x0: np.ndarray, y0: np.ndarray, was_active: np.ndarray, still: np.ndarray,
+                       turn_steps: np.ndarray, stopped: np.ndarray, sonar: np.ndarray) -> np.ndarray:
+        """``reward="shaped"`` without its terminal +1 / -1 (K, N): the step costs of the agents in the
+        otherwise branch, divided by ``max_steps``, plus F_range = potential_gamma Phi(s') - Phi(s) for every
+        agent that was on the field, Phi = -lambda_ * (distance to its own target) / (size sqrt 2), and
+        Phi(s') = 0 for an agent that arrived, hit a mine or collided (a time-out keeps it: a truncation)."""
+        c = self.config
+        costs = self._turn_coef * turn_steps - c.sigma * sonar.max(axis=0)
+        if c.stop_penalty:
+            costs = costs - c.stop_penalty * stopped
+        before = self._range_coef * np.hypot(x0 - self.own_target_x, y0 - self.own_target_y)
+        after = self._range_coef * np.hypot(self.x - self.own_target_x, self.y - self.own_target_y)
+        shaping = c.potential_gamma * np.where(still, after, 0.0) - before
+        reward = np.where(still, costs / c.max_steps, 0.0) + np.where(was_active, shaping, 0.0)
+        return reward.astype(np.float32)

@@ -120,7 +120,8 @@ class MinefieldSim:
         """
         c, core = self.config, self.core
         held_x, held_y, held_has = self.att_x, self.att_y, self.att_has
-        potential = self.field is not None and c.beta > 0.0 and c.attractor_reward == "potential"
+        potential_form = c.reward == "shaped" or c.attractor_reward == "potential"
+        potential = self.field is not None and c.beta > 0.0 and potential_form
         if potential:
             before = np.where(held_has, c.beta / np.maximum(1.0, np.hypot(core.x - held_x, core.y - held_y)), 0.0)
         res = core.step(actions)

@@ -1,0 +1,243 @@
+"""``reward="shaped"`` (docs/environment.md, "The shaped reward"): each term by hand, then the two properties
+the form exists for, on random trajectories: the potential terms telescope to what the potential predicts,
+and no trajectory that ends on a mine or in a collision earns more than one that arrives on the same layout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from test_step_rules import N_, E, S, W, _attractor_sim, cells, make_sim, step
+
+from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.core import ARRIVED, COLLISION, DX, DY, HIT_MINE, TIMEOUT
+from sb3_pcdqn.envs.sim import MinefieldSim
+
+
+def _phi(lam: float, size: int, d: float) -> float:
+    """Phi_range by hand: -lambda_ * d / (size sqrt 2)."""
+    return -lam * d / (size * math.sqrt(2.0))
+
+
+# ============================================================================ each term by hand
+def test_range_term_pays_the_change_in_potential() -> None:
+    sim = make_sim(reward="shaped", lambda_=0.5, potential_gamma=0.9)
+    sim.core.set_layout(0, mines=[], starts=[(4, 4)], targets=[(8, 4)])
+    _, reward, _ = step(sim, E)  # d 4 -> 3
+    assert reward[0, 0] == pytest.approx(0.9 * _phi(0.5, 9, 3) - _phi(0.5, 9, 4))
+    _, reward, _ = step(sim, W)  # d 3 -> 4: going back costs what coming cost, and (1 - gamma) Phi more
+    assert reward[0, 0] == pytest.approx(0.9 * _phi(0.5, 9, 4) - _phi(0.5, 9, 3))
+    _, reward, _ = step(sim, N_)  # (4, 5): d sqrt(17)
+    assert reward[0, 0] == pytest.approx(0.9 * _phi(0.5, 9, math.sqrt(17)) - _phi(0.5, 9, 4))
+
+
+def test_terminal_potential_is_zero_on_arrival_mine_and_collision() -> None:
+    sim = make_sim(reward="shaped", lambda_=0.5, potential_gamma=0.9)
+    sim.core.set_layout(0, mines=[], starts=[(7, 4)], targets=[(8, 4)])
+    _, reward, res = step(sim, E)
+    assert res.outcome.tolist() == [[ARRIVED]]
+    assert reward[0, 0] == pytest.approx(1.0 - _phi(0.5, 9, 1))
+
+    sim = make_sim(reward="shaped", lambda_=0.5, potential_gamma=0.9)
+    sim.core.set_layout(0, mines=[(3, 4)], starts=[(4, 4)], targets=[(8, 4)])
+    _, reward, res = step(sim, W)  # onto the mine from d = 4: Phi(s') = 0, so F = -Phi(s) = +lambda d / diag
+    assert res.outcome.tolist() == [[HIT_MINE]]
+    assert reward[0, 0] == pytest.approx(-1.0 - _phi(0.5, 9, 4))
+
+    sim = make_sim(reward="shaped", n_agents=2, n_mines=0, lambda_=0.5, potential_gamma=0.9)
+    sim.core.set_layout(0, mines=[], starts=[(3, 4), (5, 4)], targets=[(8, 8)])
+    _, reward, res = step(sim, E, W)  # both onto (4, 4)
+    assert res.outcome.tolist() == [[COLLISION, COLLISION]]
+    assert reward[0, 0] == pytest.approx(-1.0 - _phi(0.5, 9, math.hypot(5, 4)))
+    assert reward[0, 1] == pytest.approx(-1.0 - _phi(0.5, 9, math.hypot(3, 4)))
+
+
+def test_time_out_keeps_the_potential() -> None:
+    sim = make_sim(reward="shaped", lambda_=0.5, potential_gamma=0.9, max_steps=1)
+    sim.core.set_layout(0, mines=[], starts=[(4, 4)], targets=[(8, 4)])
+    _, reward, res = step(sim, E)
+    assert res.outcome.tolist() == [[TIMEOUT]]
+    assert reward[0, 0] == pytest.approx(0.9 * _phi(0.5, 9, 3) - _phi(0.5, 9, 4))
+
+
+def test_step_costs_are_divided_by_max_steps() -> None:
+    sim = make_sim(reward="shaped", stop_penalty=0.3, turn_penalty=0.2, max_steps=10)
+    sim.core.set_layout(0, mines=[], starts=[(0, 4)], targets=[(8, 4)])
+    _, reward, _ = step(sim, W)  # blocked by the edge: r_stop / max_steps
+    assert reward[0, 0] == pytest.approx(-0.3 / 10)
+    _, reward, _ = step(sim, E)  # a reversal: the full turn_penalty / max_steps
+    assert reward[0, 0] == pytest.approx(-0.2 / 10)
+    sim = make_sim(reward="shaped", sigma=0.4, max_steps=8)
+    sim.core.set_layout(0, mines=[(4, 6)], starts=[(4, 4)], targets=[(8, 0)])
+    _, reward, _ = step(sim, N_)  # (4, 5): the mine is adjacent, sonar 1
+    assert reward[0, 0] == pytest.approx(-0.4 / 8)
+
+
+def test_range_term_is_the_agent_s_own() -> None:
+    """Unlike eq. 13's team sum, an agent's range term does not move when a team-mate moves."""
+    rewards = []
+    for other in (E, W):
+        sim = make_sim(reward="shaped", n_agents=2, n_mines=0, lambda_=0.5, potential_gamma=0.9)
+        sim.core.set_layout(0, mines=[], starts=[(2, 2), (6, 6)], targets=[(8, 2)])
+        _, reward, _ = step(sim, E, other)
+        rewards.append(reward[0, 0])
+    assert rewards[0] == rewards[1] == pytest.approx(0.9 * _phi(0.5, 9, 5) - _phi(0.5, 9, 6))
+
+
+def test_attractor_term_is_the_potential_form_whatever_attractor_reward_says() -> None:
+    expected = [0.9 * 0.25 - 0.0, 0.9 * 0.5 - 0.25, 0.9 * 0.5 - 0.5]  # as test_step_rules' potential case
+    for attractor_reward in ("paper", "potential"):
+        sim = _attractor_sim(reward="shaped", attractor_reward=attractor_reward, potential_gamma=0.9)
+        for r in expected:
+            _, reward, _ = step(sim, E)
+            assert reward[0, 0] == pytest.approx(r)
+        assert cells(sim) == [(4, 4)]
+
+
+def test_paper_form_is_unchanged_by_the_knob() -> None:
+    a = make_sim(lambda_=0.5, stop_penalty=0.3)
+    b = make_sim(lambda_=0.5, stop_penalty=0.3, reward="paper")
+    for sim in (a, b):
+        sim.core.set_layout(0, mines=[], starts=[(0, 4)], targets=[(8, 4)])
+    for action in (W, E, S, E):
+        assert step(a, action)[1].tobytes() == step(b, action)[1].tobytes()
+
+
+@pytest.mark.parametrize(("knobs", "pattern"), [
+    (dict(turn_penalty=0.5, stop_penalty=0.3, sigma=0.2), r"turn_penalty \+ stop_penalty \+ sigma \(1, "),
+    (dict(max_steps=400), r"potential_gamma \*\* \(max_steps - 1\)"),
+    (dict(max_steps=90, potential_gamma=0.95, lambda_=1.0, beta=1.0, pheromone=False, turn_penalty=0.0,
+          stop_penalty=0.0, sigma=0.0), r"below 2"),
+    (dict(reward="dense"), r"reward must be one of 'paper', 'shaped'"),
+])
+def test_shaped_bounds_are_checked(knobs, pattern) -> None:
+    base = dict(reward="shaped")
+    base.update(knobs)
+    with pytest.raises(ValueError, match=pattern):
+        MinefieldConfig.from_kwargs(**base)
+
+
+def test_package_defaults_pass_the_shaped_bounds() -> None:
+    MinefieldConfig.from_kwargs(reward="shaped")
+    for size, steps in ((32, 60), (64, 120)):  # grids/scale.yaml's larger fields
+        MinefieldConfig.from_kwargs(reward="shaped", size=size, max_steps=steps, n_mines=15)
+
+
+# ============================================================================ properties on random trajectories
+def _toward(sim: MinefieldSim, rng: np.random.Generator, greedy: np.ndarray) -> np.ndarray:
+    """Actions: rows of ``greedy`` worlds step toward their own target (the compass move nearest to it),
+    the others at random; every fifth greedy move is random too, so that greedy rows also fail."""
+    core = sim.core
+    dx, dy = np.sign(core.own_target_x - core.x), np.sign(core.own_target_y - core.y)
+    best = np.argmax((DX[:, None, None] == dx[None]) & (DY[:, None, None] == dy[None]), axis=0)
+    random = rng.integers(0, 8, size=best.shape)
+    take_random = ~greedy[:, None] | (rng.random(best.shape) < 0.2)
+    return np.where(take_random, random, best)
+
+
+def _rollout(config: MinefieldConfig, seed: int, worlds: int, action_seed: int):
+    """One trial of ``worlds`` copies of one layout (seed groups of one seed), each its own actions.
+
+    Returns each agent's rewards on the steps it started on the field (worlds, N) lists, the agents'
+    outcomes, their starts and the final simulation.
+    """
+    sim = MinefieldSim(config, worlds, seed=[seed] * worlds)
+    sim.reset()
+    starts = (sim.core.x.copy(), sim.core.y.copy())
+    rng = np.random.default_rng(action_seed)
+    greedy = np.arange(worlds) % 2 == 0
+    paid: list[list[list[float]]] = [[[] for _ in range(config.n_agents)] for _ in range(worlds)]
+    while sim.core.active.any():
+        _, reward, res = sim.step(_toward(sim, rng, greedy))
+        for w, k in zip(*np.nonzero(res.was_active)):
+            paid[w][k].append(float(reward[w, k]))
+    return paid, sim.core.outcome.copy(), starts, sim
+
+
+def _returns(paid: list[float], gamma: float) -> tuple[float, float]:
+    """(discounted at gamma, undiscounted) sums of one agent's rewards."""
+    return sum(gamma**t * r for t, r in enumerate(paid)), sum(paid)
+
+
+_TASK = dict(size=st.integers(4, 8), n_agents=st.integers(1, 4), n_mines=st.integers(0, 6),
+             max_steps=st.integers(1, 40), min_start_distance=st.integers(0, 3))
+
+
+def _config(task: dict, **knobs) -> MinefieldConfig:
+    task = {**task, "min_start_distance": min(task["min_start_distance"], task["size"] - 1)}
+    config = MinefieldConfig(**task, reward="shaped", **knobs)
+    try:
+        config.validate()
+    except ValueError:
+        assume(False)
+    return config
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(task=st.fixed_dictionaries(_TASK), lam=st.floats(0.0, 1.0), beta=st.floats(0.0, 1.0),
+       gamma=st.floats(0.5, 1.0), pheromone=st.booleans(), seed=st.integers(0, 2**31), actions=st.integers(0, 99))
+def test_potential_terms_telescope(task, lam, beta, gamma, pheromone, seed, actions) -> None:
+    """With no step costs, an agent's discounted return is its terminal reward (discounted) plus
+    gamma^T Phi(s_T) - Phi(s_0): Phi(s_0) is Phi_range at its start (no attractor is held at the start),
+    Phi(s_T) is 0 after it arrived, hit a mine or collided, and its potential at its last cell after a time-out."""
+    config = _config(task, lambda_=lam, beta=beta, potential_gamma=gamma, pheromone=pheromone,
+                     turn_penalty=0.0, stop_penalty=0.0, sigma=0.0)
+    paid, outcome, (x0, y0), sim = _rollout(config, seed, 4, actions)
+    core, size = sim.core, config.size
+    for w in range(4):
+        for k in range(config.n_agents):
+            steps = len(paid[w][k])
+            discounted, _ = _returns(paid[w][k], gamma)
+            terminal = {ARRIVED: 1.0, HIT_MINE: -1.0, COLLISION: -1.0}.get(int(outcome[w, k]), 0.0)
+            tx, ty = core.own_target_x[w, k], core.own_target_y[w, k]
+            phi_0 = _phi(lam, size, math.hypot(x0[w, k] - tx, y0[w, k] - ty))
+            phi_T = 0.0
+            if outcome[w, k] == TIMEOUT:
+                phi_T = _phi(lam, size, math.hypot(core.x[w, k] - tx, core.y[w, k] - ty))
+                if sim.field is not None and beta > 0.0 and sim.att_has[w, k]:
+                    phi_T += beta / max(1.0, math.hypot(core.x[w, k] - sim.att_x[w, k], core.y[w, k] - sim.att_y[w, k]))
+            predicted = gamma ** (steps - 1) * terminal + gamma**steps * phi_T - phi_0
+            assert discounted == pytest.approx(predicted, abs=1e-4), (w, k, int(outcome[w, k]))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(task=st.fixed_dictionaries(_TASK), shares=st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4),
+       lam=st.floats(0.0, 1.0), beta=st.floats(0.0, 1.0), gamma=st.floats(0.8, 1.0), pheromone=st.booleans(),
+       seed=st.integers(0, 2**31), actions=st.integers(0, 99))
+def test_no_failure_earns_more_than_an_arrival_on_the_same_layout(task, shares, lam, beta, gamma, pheromone, seed,
+                                                                    actions) -> None:
+    """Every weight at any value the bounds allow (the step costs drawn as shares of their largest allowed
+    sum): on one layout, each agent's worst arrival beats its best mine or collision, discounted (at
+    potential_gamma) and undiscounted, and its best time-out, discounted."""
+    steps, beta_on = task["max_steps"], beta if pheromone else 0.0
+    allowed = min(gamma ** (steps - 1) * (1.0 - beta_on), 2.0 - (1.0 - gamma) * (steps - 1) * (lam + beta_on))
+    assume(allowed > 0.0)
+    total = shares[3] * allowed * (1.0 - 1e-9)
+    split = np.array(shares[:3]) + 1e-12
+    turn, stop, sigma = (total * split / split.sum()).tolist()
+    config = _config(task, turn_penalty=turn, stop_penalty=stop, sigma=min(sigma, 1.0), lambda_=lam, beta=beta,
+                     potential_gamma=gamma, pheromone=pheromone)
+    paid, outcome, _, _ = _rollout(config, seed, 24, actions)
+    compared = 0
+    for k in range(config.n_agents):
+        by_outcome: dict[int, list[tuple[float, float]]] = {}
+        for w in range(24):
+            by_outcome.setdefault(int(outcome[w, k]), []).append(_returns(paid[w][k], gamma))
+        arrivals = by_outcome.get(ARRIVED, [])
+        failures = by_outcome.get(HIT_MINE, []) + by_outcome.get(COLLISION, [])
+        timeouts = by_outcome.get(TIMEOUT, [])
+        if not arrivals:
+            continue
+        for i in (0, 1):
+            worst = min(r[i] for r in arrivals)
+            if failures:
+                assert worst > max(r[i] for r in failures), ("discounted", "undiscounted")[i]
+                compared += 1
+        if timeouts:
+            assert min(r[0] for r in arrivals) > max(r[0] for r in timeouts)
+    if not compared:  # no agent both arrived and failed on this layout: nothing was compared
+        return
