@@ -41,6 +41,7 @@ from sb3_pcdqn.envs.config import (
     ATTRACTOR_RULES,
     DEPOSIT_MODES,
     ID_ENCODINGS,
+    REWARDS,
     MinefieldConfig,
 )
 from sb3_pcdqn.errors import ConfigError
@@ -63,7 +64,7 @@ TUNE: dict[str, Any] = {  # a tiny tune file (the shape of tests/test_tune.py's)
 }
 MAX_MESSAGE = 500  # characters: a message names a field and a range, it never dumps a value
 CHOICE_KNOBS = {"actions": ACTION_SETS, "id_encoding": ID_ENCODINGS, "deposit": DEPOSIT_MODES,
-                "attractor_rule": ATTRACTOR_RULES, "attractor_reward": ATTRACTOR_REWARDS}
+                "attractor_rule": ATTRACTOR_RULES, "attractor_reward": ATTRACTOR_REWARDS, "reward": REWARDS}
 # knobs whose limits depend on another's: an error about one may name the other
 RELATED_KNOBS = {"size": {"n_agents", "n_targets", "n_mines", "min_start_distance"},
                  "n_agents": {"n_targets", "n_mines", "min_start_distance"},
@@ -487,7 +488,7 @@ def _small_worlds(draw: st.DrawFn) -> tuple[dict[str, Any], int, int | None]:
         "sigma": draw(st.floats(0, 1)), "lambda_": draw(st.floats(0, 1)), "beta": draw(st.floats(0, 1)),
         "evaporation": draw(st.floats(1e-3, 1)), "diffusion": draw(st.floats(0, 1)), "eps_min": eps_min,
         "eps_max": eps_max, "eps_0": draw(st.floats(1e-3, eps_max)), "c": draw(st.floats(0.01, 2)),
-        "potential_gamma": draw(st.floats(0, 1)),
+        "potential_gamma": draw(st.floats(0, 1)), "reward": draw(st.sampled_from(REWARDS)),
     }
     return knobs, draw(st.integers(1, 3)), draw(st.one_of(st.none(), st.integers(0, 2**63 - 1)))
 

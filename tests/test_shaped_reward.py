@@ -241,3 +241,36 @@ def test_no_failure_earns_more_than_an_arrival_on_the_same_layout(task, shares, 
             assert min(r[0] for r in arrivals) > max(r[0] for r in timeouts)
     if not compared:  # no agent both arrived and failed on this layout: nothing was compared
         return
+
+
+# ============================================================================ the discount follows the learner's
+def test_a_grid_run_sets_potential_gamma_to_its_learner_s_gamma(tmp_path) -> None:
+    from sb3_pcdqn.experiments.grid_file import load_grid
+
+    path = tmp_path / "g.yaml"
+    path.write_text(
+        "name: g\nenv: {size: 8, n_agents: 2, n_mines: 3, max_steps: 20, reward: shaped}\n"
+        "train: {trials: 10, interval: 5}\n"
+        "variants:\n  own: {algo: {gamma: 0.97}}\n  default: {}\n"
+        "  fixed: {env: {potential_gamma: 0.98}, algo: {gamma: 0.97}}\n"
+        "  paper: {env: {reward: paper}, algo: {gamma: 0.97}}\n"
+    )
+    runs = {run.cell["variant"]: run for run in load_grid(path).runs()}
+    assert runs["own"].env["potential_gamma"] == 0.97
+    assert runs["default"].env["potential_gamma"] == 0.99  # PCDQN's gamma
+    assert runs["fixed"].env["potential_gamma"] == 0.98  # set by the grid: kept
+    assert runs["paper"].env["potential_gamma"] == 0.99  # the paper form: the knob's own default
+
+
+def test_a_searched_gamma_carries_the_shaping_discount() -> None:
+    from dataclasses import replace
+
+    from sb3_pcdqn.experiments.config import RunConfig, TrainConfig
+    from sb3_pcdqn.experiments.tune_config import apply_values
+
+    base = dict(MinefieldConfig(size=8, n_agents=2, n_mines=3, reward="shaped").to_dict())
+    run = RunConfig("t", "r", {"variant": "v"}, 0, "pcdqn", base, {"gamma": 0.99}, TrainConfig(trials=10, interval=5))
+    assert apply_values(run, {"algo.gamma": 0.97}).env["potential_gamma"] == 0.97
+    assert apply_values(run, {"algo.gamma": 0.97, "env.potential_gamma": 0.98}).env["potential_gamma"] == 0.98
+    paper = replace(run, env={**base, "reward": "paper"})
+    assert apply_values(paper, {"algo.gamma": 0.97}).env["potential_gamma"] == 0.99

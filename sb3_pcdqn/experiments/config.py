@@ -144,6 +144,8 @@ class GridConfig:
                 algo[key] = value
             elif section == "train":
                 train[key] = value
+        if env.get("reward") == "shaped" and "potential_gamma" not in env:  # shaping keeps the optimum at gamma
+            env["potential_gamma"] = algo.get("gamma", _pcdqn_gamma())
         try:
             checked = MinefieldConfig.from_kwargs(**env)
             check_placement(checked)
@@ -176,6 +178,15 @@ class GridConfig:
 
     def _error(self, message: str, path: tuple[Any, ...]) -> ConfigError:
         return ConfigError(message, self.source, dotted(path), line_of(self.lines, path))
+
+
+def _pcdqn_gamma() -> float:
+    """PCDQN's default gamma, which every learner of the registry takes unless its ``algo`` sets one."""
+    import inspect
+
+    from sb3_pcdqn.dqn.pcdqn import PCDQN
+
+    return float(inspect.signature(PCDQN.__init__).parameters["gamma"].default)
 
 
 def knob_of(err: Exception) -> str | None:

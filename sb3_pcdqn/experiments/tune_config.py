@@ -252,7 +252,8 @@ def _check_value(param: Param, value: Any, run: RunConfig, fail: Any, raw_name: 
 
 
 def apply_values(run: RunConfig, values: dict[str, Any]) -> RunConfig:
-    """``run`` with the searched values set (validated): a trial's run, a range end, a corner."""
+    """``run`` with the searched values set (validated): a trial's run, a range end, a corner. Under
+    ``reward: shaped`` a searched ``algo.gamma`` sets ``env.potential_gamma`` too, unless that is searched."""
     env, algo = dict(run.env), dict(run.algo)
     for name, value in values.items():
         section, _, key = name.partition(".")
@@ -264,6 +265,8 @@ def apply_values(run: RunConfig, values: dict[str, Any]) -> RunConfig:
                 algo[key] = check(value)
             except ValueError:
                 raise ConfigError(f"must be {text}, got {short_repr(value)}", key=name) from None
+    if env.get("reward") == "shaped" and "algo.gamma" in values and "env.potential_gamma" not in values:
+        env["potential_gamma"] = algo["gamma"]  # the shaping's discount follows the searched gamma
     config = MinefieldConfig.from_kwargs(**env)
     check_placement(config)
     return replace(run, env=config.to_dict(), algo=algo)
