@@ -107,7 +107,7 @@ def test_summary_csv_matches_hand_computation(grid: Path) -> None:
     assert list(summary.columns) == [
         "variant", "env.n_agents", "seeds", "trials_to_90", "seeds_at_90", "final_success_iqm",
         "final_success_iqm_ci_low", "final_success_iqm_ci_high", "final_hit_mine", "final_collision", "final_timeout",
-        "final_team_return",
+        "final_team_return", "final_success_vs_planner",
     ]
     dqn, pcdqn = (summary[summary["variant"] == v].iloc[0] for v in ("dqn", "pcdqn"))
     assert dqn["seeds"] == 2 and pcdqn["seeds"] == 2
@@ -127,6 +127,23 @@ def test_summary_csv_matches_hand_computation(grid: Path) -> None:
         (0, 0.125, 0.125))
     assert dqn["final_team_return"] == pytest.approx(1.375)
     assert pcdqn["final_team_return"] == pytest.approx(0.6875)
+    assert summary["final_success_vs_planner"].isna().all()  # no planner in this grid
+
+
+def test_success_as_a_share_of_the_planner_s_on_the_same_layouts(grid: Path) -> None:
+    """With pcdqn declared the planner in grid.yaml: dqn's final success [1.0, 0.75] over the planner's
+    [0.75, 0.75] on seeds 0 and 1 is 1.75 / 1.5; a variant whose layouts differ gets no share."""
+    (grid / "grid.yaml").write_text("env: {size: 8}\nvariants:\n  dqn: {}\n  pcdqn: {learner: planner}\n")
+    write_report(grid)
+    summary = pd.read_csv(grid / "summary.csv").set_index("variant")
+    assert summary.loc["dqn", "final_success_vs_planner"] == pytest.approx(1.75 / 1.5)
+    assert summary.loc["pcdqn", "final_success_vs_planner"] == pytest.approx(1.0)
+    assert "of the planner's success" in (grid / "summary.md").read_text()
+    layouts_differ = "env: {size: 8}\nvariants:\n  dqn: {env: {n_mines: 3}}\n  pcdqn: {learner: planner}\n"
+    (grid / "grid.yaml").write_text(layouts_differ)
+    write_report(grid)
+    summary = pd.read_csv(grid / "summary.csv").set_index("variant")
+    assert math.isnan(summary.loc["dqn", "final_success_vs_planner"])
 
 
 def _fake_intervals(cells: dict[str, list[list[float]]]) -> pd.DataFrame:
@@ -209,7 +226,7 @@ def test_summary_labels_name_the_iqm_and_its_bootstrap_ci(grid: Path) -> None:
     write_report(grid)
     columns = pd.read_csv(grid / "summary.csv").columns
     assert [c for c in columns if c.startswith("final_success")] == [
-        "final_success_iqm", "final_success_iqm_ci_low", "final_success_iqm_ci_high"]
+        "final_success_iqm", "final_success_iqm_ci_low", "final_success_iqm_ci_high", "final_success_vs_planner"]
     header = (grid / "summary.md").read_text().splitlines()[0].split(" | ")
     assert "final success, IQM [95% bootstrap CI]" in header
     assert not any("CI" in h and ("mean" in h or "t CI" in h) for h in header)

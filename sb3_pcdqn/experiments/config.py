@@ -160,7 +160,9 @@ class GridConfig:
             path = ("grid", "train.n_worlds") if "train.n_worlds" in cell else ("train", "n_worlds")
             raise self._error(f"run {_run_id(cell, seed)}: {err}", path) from None
         run_id = _run_id(cell, seed)
-        algo.setdefault("net_arch", LEARNERS[variant.learner].network_kwargs({})["net_arch"])
+        network = LEARNERS[variant.learner].network_kwargs({})
+        if "net_arch" in network:
+            algo.setdefault("net_arch", network["net_arch"])
         return RunConfig(self.name, run_id, dict(cell), int(seed), variant.learner, env, algo, TrainConfig(**train))
 
     def _origin(self, cell: dict[str, Any], knob: str | None) -> tuple[Any, ...]:

@@ -79,6 +79,8 @@ class Learner:
     :param pcdqn_defaults: take PCDQN's default for every hyperparameter the algorithm shares with it.
     :param packs: the seeds of one config can train together in one process
         (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`; :func:`~sb3_pcdqn.experiments.runner.run_pack`).
+    :param has_network: it saves a network that ``evaluate`` can load (False for the planner baseline,
+        which learns nothing and saves no parameters).
     """
 
     name: str
@@ -91,13 +93,16 @@ class Learner:
     description: str
     pcdqn_defaults: bool = False
     packs: bool = False
+    has_network: bool = True
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
         """The algorithm class (imported on first use)."""
         return _resolve(self.algorithm)
 
     def policy_class(self) -> type[BasePolicy]:
-        """The policy class (imported on first use)."""
+        """The policy class (imported on first use); a learner without a network has none."""
+        if not self.has_network:
+            raise ValueError(f"learner {self.name!r} has no network: it is a baseline that learns nothing")
         return _resolve(self.policy)
 
     def build(self, algo: Mapping[str, Any], env: VecEnv, seed: int, device: str = "auto",
@@ -159,6 +164,17 @@ LEARNERS: dict[str, Learner] = {
             weights=r"quantile_net(_target)?\.",
             description="a qrdqn network",
             pcdqn_defaults=True,
+        ),
+        Learner(
+            name="planner",
+            algorithm="sb3_pcdqn.baselines.planner:Planner",
+            policy="",
+            keys={},
+            network={},
+            policy_keys=(),
+            weights=r"(?!)",  # it saves no tensors
+            description="the planner baseline (no network)",
+            has_network=False,
         ),
     )
 }

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import yaml
 from matplotlib.axes import Axes
 from scipy import stats
 
@@ -91,7 +92,7 @@ _TOLERANCE = 1e-9  # success >= 0.9 survives a round trip through the CSV
 # --- 1. Summary over seeds -------------------------------------------------------------------------------
 
 
-def summary_table(intervals: pd.DataFrame) -> pd.DataFrame:
+def summary_table(intervals: pd.DataFrame, planners: PlannerLayouts | None = None) -> pd.DataFrame:
     """One row per cell of an interval table (as :func:`~.intervals.interval_table` makes it, or read from its CSV).
 
     The cell axes are the columns between ``run_id`` and ``seed``. Columns: the cell axes, then
@@ -107,12 +108,21 @@ def summary_table(intervals: pd.DataFrame) -> pd.DataFrame:
     ``final_collision``            mean over seeds of the last interval's collision
     ``final_timeout``              mean over seeds of the last interval's timeout
     ``final_team_return``          mean over seeds of the last interval's mean_team_return
+    ``final_success_vs_planner``   the cell's last-interval success as a share of the planner's on the
+                                   same layouts (empty without a planner cell that matches)
     =============================  ================================================================
 
     A seed's last interval is its own last complete one. Cells keep their order of first appearance.
+
+    ``planners`` maps each variant of the grid to its layout key (:func:`planner_layouts`); the planner
+    cell that matches a cell has the same values on every other axis, a planner variant with the same
+    layout key, and the seeds in common are the layouts compared: the share is the cell's mean final
+    success over those seeds divided by the planner's (the same trials of the same worlds, since a
+    trial's layout depends on the seed, the world and the trial's number only).
     """
     axes = cell_axes(intervals)
     rows = []
+    finals: list[dict[int, float]] = []
     for cell, frame in by_cell(intervals, axes):
         ordered = frame.sort_values(["seed", "run_id", "interval"], kind="stable")
         last = ordered.groupby("run_id", sort=False).tail(1)
@@ -132,8 +142,61 @@ def summary_table(intervals: pd.DataFrame) -> pd.DataFrame:
             "final_collision": float(last["collision"].mean()),
             "final_timeout": float(last["timeout"].mean()),
             "final_team_return": float(last["mean_team_return"].mean()),
+            "final_success_vs_planner": math.nan,
         })
+        finals.append(dict(zip(last["seed"].astype(int).tolist(), final_success.tolist())))
+    if planners is not None and "variant" in axes:
+        _planner_shares(rows, finals, axes, planners)
     return pd.DataFrame(rows, columns=[*axes, *SUMMARY_COLUMNS])
+
+
+def _planner_shares(rows: list[dict[str, Any]], finals: list[dict[int, float]], axes: Sequence[str],
+                    planners: PlannerLayouts) -> None:
+    kinds, layouts = planners
+    others = [a for a in axes if a != "variant"]
+    for row, final in zip(rows, finals):
+        for candidate, planned in zip(rows, finals):
+            if candidate["variant"] not in kinds or any(candidate[a] != row[a] for a in others):
+                continue
+            if layouts.get(candidate["variant"]) != layouts.get(row["variant"]):
+                continue
+            seeds = sorted(set(final) & set(planned))
+            ceiling = sum(planned[s] for s in seeds)
+            if seeds and ceiling > 0:
+                row["final_success_vs_planner"] = sum(final[s] for s in seeds) / ceiling
+            break
+
+
+PlannerLayouts = tuple[set[str], dict[str, tuple[Any, ...]]]
+"""The planner variants of a grid and every variant's layout key (:func:`planner_layouts`)."""
+
+LAYOUT_KNOBS = ("size", "n_agents", "n_mines", "n_targets", "min_start_distance")
+"""The env knobs that decide a trial's layout (with the seed, the world and the trial's number)."""
+
+
+def planner_layouts(out_dir: str | Path) -> PlannerLayouts | None:
+    """From a grid folder's ``grid.yaml``: its variants whose learner is ``planner``, and each variant's
+    :data:`LAYOUT_KNOBS` (the grid's ``env`` under the variant's); None without a planner variant."""
+    path = Path(out_dir) / "grid.yaml"
+    if not path.is_file():
+        return None
+    try:
+        grid = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError:
+        return None
+    variants = grid.get("variants") if isinstance(grid, dict) else None
+    if not isinstance(variants, dict):
+        return None
+    top: dict[str, Any] = grid["env"] if isinstance(grid.get("env"), dict) else {}
+    kinds, layouts = set(), {}
+    for name, variant in variants.items():
+        variant = variant if isinstance(variant, dict) else {}
+        own: dict[str, Any] = variant["env"] if isinstance(variant.get("env"), dict) else {}
+        env = {**top, **own}
+        layouts[str(name)] = tuple(env.get(knob) for knob in LAYOUT_KNOBS)
+        if variant.get("learner") == "planner":
+            kinds.add(str(name))
+    return (kinds, layouts) if kinds else None
 
 
 def summary_markdown(summary: pd.DataFrame) -> str:
@@ -143,11 +206,15 @@ def summary_markdown(summary: pd.DataFrame) -> str:
     seeds, trials to 90% (median over seeds; "not reached" when that median is empty) with the number
     of seeds that got there, the IQM of the final success with its 95% percentile-bootstrap CI
     (header :data:`SUCCESS_HEADER`), and the mean final hit-mine, collision and timeout rates, as
-    percentages with one decimal.
+    percentages with one decimal; with a planner cell in the grid, the final success as a share of the
+    planner's on the same layouts.
     """
     axes = list(summary.columns[: list(summary.columns).index("seeds")])
     varying = [a for a in axes if summary[a].nunique(dropna=False) > 1] or axes
+    ceiling = "final_success_vs_planner" in summary and bool(summary["final_success_vs_planner"].notna().any())
     header = [*varying, "seeds", "trials to 90% (seeds there)", SUCCESS_HEADER, "hit mine", "collision", "timeout"]
+    if ceiling:
+        header.append("of the planner's success")
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
 
     def pct(value: float) -> str:
@@ -162,6 +229,9 @@ def summary_markdown(summary: pd.DataFrame) -> str:
             f"{100 * row['final_success_iqm_ci_high']:.1f}]",
             pct(row["final_hit_mine"]), pct(row["final_collision"]), pct(row["final_timeout"]),
         ]
+        if ceiling:
+            share = row["final_success_vs_planner"]
+            cells.append("-" if share is None or math.isnan(share) else pct(share))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -306,7 +376,7 @@ def write_report(out_dir: str | Path, dest: str | Path | None = None, *,
             raise ValueError(f"no complete interval of trials in the finished runs of {out_dir}")
         text = csv_text(table)
         intervals = pd.read_csv(io.StringIO(text))  # as read back from the file: see the module doc
-    summary = summary_table(intervals)
+    summary = summary_table(intervals, planner_layouts(out_dir))
 
     folder = Path(dest) if dest is not None else out_dir
     folder.mkdir(parents=True, exist_ok=True)

@@ -133,6 +133,9 @@ def _check_policy_member(archive: zipfile.ZipFile, zip_path: Path) -> None:
         if start > 0:  # zipfile found a zip inside the file, e.g. the torch archive of a truncated model
             raise ValueError(f"{zip_path}: not a zip file, or a corrupted one (the only zip directory found "
                              f"is of a zip starting at byte {start}: the file is truncated or damaged)")
+        if "planner.json" in names:
+            raise ValueError(f"{zip_path}: the model.zip of the planner baseline, which has no network (it learns "
+                             "nothing): there is nothing to evaluate; its run folder's trials.csv is its result")
         raise ValueError(f"{zip_path}: not an SB3 model zip (no {POLICY_MEMBER!r} member; members: "
                          f"{_members(names)})")
 
@@ -270,9 +273,14 @@ def _check_config(config: Any, source: str) -> tuple[dict[str, Any], MinefieldCo
     if unknown:
         raise ConfigError(f"unknown key(s) {show(unknown)}; a run config holds {', '.join(_RUN_KEYS)}", source)
     learner = config.get("learner")
+    evaluated = [name for name, entry in LEARNERS.items() if entry.has_network]
     if not isinstance(learner, str) or learner not in LEARNERS:
-        raise ConfigError(f"must be one of {', '.join(LEARNERS)} (the learners this package evaluates), "
+        raise ConfigError(f"must be one of {', '.join(evaluated)} (the learners this package evaluates), "
                           f"got {show(learner)}", source, "learner")
+    if not LEARNERS[learner].has_network:
+        raise ConfigError(f"learner {learner!r} is a baseline with no network (it learns nothing and saves no "
+                          "parameters): there is nothing to evaluate; its run folder's trials.csv is its result",
+                          source, "learner")
     task = _task(config.get("env"), source)
     network = _network_kwargs(learner, config.get("algo"), source)
     for key, value in _section(config.get("train"), source, "train").items():
