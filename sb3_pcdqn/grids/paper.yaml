@@ -1,7 +1,8 @@
 # The paper's experiment (section 4.2): 4 agents, a 16x16 field, 15 mines, 2000 trials, reported in
 # 100-trial intervals. The learner's ablations (each extension alone, then all three) run without
 # the pheromone medium; pcdqn is all three with it; sb3_dqn and qrdqn are external baselines
-# (SB3's DQN, sb3-contrib's QRDQN) on the same VecEnv, without pheromone. Ten seeds each.
+# (SB3's DQN, sb3-contrib's QRDQN) on the same VecEnv, without pheromone; planner is the ceiling, a
+# baseline that sees the whole field (not a learner: it learns nothing). Ten seeds each.
 name: paper
 env: {n_agents: 4, size: 16, n_mines: 15}
 train: {trials: 2000, interval: 100, n_worlds: 1}
@@ -14,6 +15,7 @@ variants:
   pcdqn: {}
   sb3_dqn: {learner: sb3_dqn, env: {pheromone: false}}
   qrdqn: {learner: qrdqn, env: {pheromone: false}}
+  planner: {learner: planner, env: {pheromone: false}}
 grid:
-  variant: [dqn, ddqn, dueling, per, d3qn_per, pcdqn, sb3_dqn, qrdqn]
+  variant: [dqn, ddqn, dueling, per, d3qn_per, pcdqn, sb3_dqn, qrdqn, planner]
   seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

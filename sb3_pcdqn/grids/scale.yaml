@@ -2,6 +2,7 @@
 # agents on 16x16, 32x32 and 64x64 fields, pheromone on and off, three seeds. Agent ids are one
 # scalar (a one-hot over 64 agents would dominate the observation). A trial's length grows with the
 # field's side (30 steps per 16 cells), so that a far target stays as reachable as on the paper's field.
+# plannerNN is the ceiling on fieldNN's layouts: a baseline that sees the whole field (not a learner).
 name: scale
 env: {id_encoding: scalar}
 train: {trials: 1000, interval: 100, n_worlds: 1}
@@ -9,8 +10,11 @@ variants:
   field16: {env: {size: 16, n_mines: 15, max_steps: 30}}
   field32: {env: {size: 32, n_mines: 60, max_steps: 60}}
   field64: {env: {size: 64, n_mines: 240, max_steps: 120}}
+  planner16: {learner: planner, env: {size: 16, n_mines: 15, max_steps: 30}}
+  planner32: {learner: planner, env: {size: 32, n_mines: 60, max_steps: 60}}
+  planner64: {learner: planner, env: {size: 64, n_mines: 240, max_steps: 120}}
 grid:
-  variant: [field16, field32, field64]
+  variant: [field16, field32, field64, planner16, planner32, planner64]
   env.n_agents: [4, 16, 64]
   env.pheromone: [true, false]
   seed: [0, 1, 2]

@@ -1,11 +1,13 @@
 # The original minefield navigation task of Tan et al. (2008): agents turn (-90/-45/0/+45/+90
-# degrees) then move, 10 mines on a 16x16 field, a shared target, 30-step trials.
+# degrees) then move, 10 mines on a 16x16 field, a shared target, 30-step trials. planner is the
+# ceiling: a baseline that sees the whole field (not a learner).
 name: tan2008
 env: {n_agents: 4, size: 16, n_mines: 10, actions: turn5}
 train: {trials: 2000, interval: 100, n_worlds: 1}
 variants:
   pcdqn: {}
   d3qn_per: {env: {pheromone: false}}
+  planner: {learner: planner, env: {pheromone: false}}
 grid:
-  variant: [pcdqn, d3qn_per]
+  variant: [pcdqn, d3qn_per, planner]
   seed: [0, 1, 2]
