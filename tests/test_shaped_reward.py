@@ -121,6 +121,14 @@ def test_shaped_bounds_are_checked(knobs, pattern) -> None:
         MinefieldConfig.from_kwargs(**base)
 
 
+def test_lambda_scales_a_potential_under_the_shaped_form_only() -> None:
+    MinefieldConfig.from_kwargs(reward="shaped", lambda_=3.0)
+    with pytest.raises(ValueError, match=r"lambda_ must be a number in \[0, 1\]"):
+        MinefieldConfig.from_kwargs(lambda_=3.0)
+    with pytest.raises(ValueError, match=r"below 2"):  # 0.14 + 0.01 * 29 * 7 = 2.17
+        MinefieldConfig.from_kwargs(reward="shaped", lambda_=7.0, pheromone=False)
+
+
 def test_package_defaults_pass_the_shaped_bounds() -> None:
     MinefieldConfig.from_kwargs(reward="shaped")
     for size, steps in ((32, 60), (64, 120)):  # grids/scale.yaml's larger fields

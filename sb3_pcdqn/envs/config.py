@@ -57,7 +57,8 @@ class MinefieldConfig:
     :param turn_penalty: r_turn = -turn_penalty * (45-degree steps turned) / 4.
     :param stop_penalty: r_stop = -stop_penalty when a move left the agent on its cell.
     :param sigma: weight of r_close (eq. 12), in [0, 1].
-    :param lambda_: weight of r_range (eq. 13), in [0, 1].
+    :param lambda_: weight of r_range (eq. 13), in [0, 1]; under ``reward="shaped"`` the scale of its
+        potential, any value >= 0 that passes the shaped bounds.
     :param beta: weight of r_attractor (eq. 14), in [0, 1].
     :param pheromone: whether the view holds the pheromone medium (False is the ablation).
     :param deposit: ``"arrival"`` (targets of arriving agents) or ``"trail"`` (cells of agents on the field).
@@ -170,7 +171,10 @@ class MinefieldConfig:
         _real_in("turn_penalty", self.turn_penalty, 0.0, math.inf, "[0, inf)")
         _real_in("stop_penalty", self.stop_penalty, 0.0, math.inf, "[0, inf)")
         _real_in("sigma", self.sigma, 0.0, 1.0, "[0, 1]")
-        _real_in("lambda_", self.lambda_, 0.0, 1.0, "[0, 1]")
+        if self.reward == "shaped":  # a potential's scale, not a per-step cost: bounded by the shaped bounds
+            _real_in("lambda_", self.lambda_, 0.0, math.inf, "[0, inf) under reward='shaped'")
+        else:
+            _real_in("lambda_", self.lambda_, 0.0, 1.0, "[0, 1]")
         _real_in("beta", self.beta, 0.0, 1.0, "[0, 1]")
         if not isinstance(self.pheromone, bool):
             raise ValueError(f"pheromone must be true or false, got {short_repr(self.pheromone)}")

@@ -54,7 +54,8 @@ FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may
 VARIANT_KEYS = ("learner", "env", "algo")
 MAX_NAME = 64  # characters of a grid or variant name
 _NAME = re.compile(r"[A-Za-z0-9._-]+")
-_RELATIONAL = ("n_targets", "min_start_distance", "eps_0", "eps_max")
+_RELATIONAL = ("n_targets", "min_start_distance", "eps_0", "eps_max", "lambda_")
+_FOLLOWS_REWARD = ("lambda_",)  # knobs whose range depends on the reward form, which another section may set
 
 
 def load_grid(path: str | Path, overrides: tuple[str | Path, ...] = ()) -> GridConfig:
@@ -178,6 +179,8 @@ def _env_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, 
         MinefieldConfig.from_kwargs(**env)
     except ValueError as err:
         knob = knob_of(err)
+        if knob in _FOLLOWS_REWARD and "reward" not in env:  # another section may set the reward: the run decides
+            return dict(env)
         raise fail(str(err), *path, *((knob,) if knob in env else ())) from None
     except TypeError as err:  # pragma: no cover - keys are checked above
         raise fail(str(err), *path) from None
