@@ -12,6 +12,7 @@ import functools
 import json
 import os
 import platform
+import re
 import statistics
 import sys
 import time
@@ -203,8 +204,17 @@ class Target:
     load_note: bool = True
 
     def value(self, result: Result) -> str:
-        """The figure of ``result``, formatted."""
-        return self.fmt.format(result[self.key])
+        """The figure of ``result``, formatted; with more decimals where the format would round a missed
+        figure onto its bound (3.995 is "3.995x", not "4.00x", against "at least 4.00x")."""
+        shown = self.fmt.format(result[self.key])
+        fmt = self.fmt
+        while shown == self.fmt.format(self.bound) and not self.met(result):
+            match = re.search(r"\.(\d+)f", fmt)
+            if match is None or int(match.group(1)) >= 6:
+                break
+            fmt = fmt[: match.start()] + f".{int(match.group(1)) + 1}f" + fmt[match.end() :]
+            shown = fmt.format(result[self.key])
+        return shown
 
     def target(self) -> str:
         """The target in words: ``at least BOUND`` or ``at most BOUND``."""

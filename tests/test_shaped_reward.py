@@ -282,3 +282,18 @@ def test_a_searched_gamma_carries_the_shaping_discount() -> None:
     assert apply_values(run, {"algo.gamma": 0.97, "env.potential_gamma": 0.98}).env["potential_gamma"] == 0.98
     paper = replace(run, env={**base, "reward": "paper"})
     assert apply_values(paper, {"algo.gamma": 0.97}).env["potential_gamma"] == 0.99
+
+
+def test_a_tune_search_box_must_pass_the_shaped_bounds_at_every_corner(tmp_path) -> None:
+    from sb3_pcdqn.errors import ConfigError
+    from sb3_pcdqn.experiments.tune_config import load_tune
+
+    path = tmp_path / "t.yaml"
+    base = ("name: t\nenv: {n_agents: 4, size: 16, n_mines: 15, reward: shaped}\n"
+            "train: {trials: 100, interval: 50}\ngrid: {seed: [0]}\ntune: {objective_trials: 50}\nsearch:\n")
+    # each end passes alone; gamma 0.97 with beta 0.7 does not: 0.97^29 * 0.3 = 0.124 < 0.14
+    path.write_text(base + "  algo.gamma: {low: 0.97, high: 0.999}\n  beta: {low: 0.0, high: 0.7}\n")
+    with pytest.raises(ConfigError, match=r"do not fit together at gamma=0.97, beta=0.7"):
+        load_tune(path)
+    path.write_text(base + "  algo.gamma: {low: 0.97, high: 0.999}\n  beta: {low: 0.0, high: 0.5}\n")
+    assert {p.name for p in load_tune(path).params} == {"algo.gamma", "env.beta"}

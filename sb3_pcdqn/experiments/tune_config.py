@@ -52,7 +52,9 @@ TUNE_KEYS = ("sampler", "pruner", "seed", "objective_trials", "startup_trials", 
 MAX_HEARTBEAT_S = 3600
 # env knobs whose allowed values depend on one another (n_targets <= n_agents, mines that fit the field,
 # eps_0 <= eps_max, ...): a search over several of them is checked at every corner of its box
-COUPLED_KNOBS = ("size", "n_agents", "n_targets", "n_mines", "min_start_distance", "eps_0", "eps_min", "eps_max")
+COUPLED_KNOBS = ("size", "n_agents", "n_targets", "n_mines", "min_start_distance", "eps_0", "eps_min", "eps_max",
+                 # the bounds of reward="shaped" (each monotone in each of these; algo.gamma sets potential_gamma)
+                 "max_steps", "turn_penalty", "stop_penalty", "sigma", "lambda_", "beta", "potential_gamma")
 
 
 @dataclass(frozen=True)
@@ -209,10 +211,12 @@ def _check_corners(params: list[Param], run: RunConfig, fail: Any, raw_names: di
     """Refuse a search over coupled env knobs whose values clash somewhere in its box.
 
     Each coupled limit is monotone in every knob (more agents, fewer cells, a larger distance are all
-    harder), so the values that clash, if any, include a corner: the ends of every range, the smallest
+    harder; so are larger weights, a longer trial and a smaller discount for the shaped reward's
+    bounds), so the values that clash, if any, include a corner: the ends of every range, the smallest
     and largest of every list of choices.
     """
-    coupled = [p for p in params if p.name.partition(".")[0] == "env" and p.name.partition(".")[2] in COUPLED_KNOBS]
+    coupled = [p for p in params if (p.name.partition(".")[0] == "env" and p.name.partition(".")[2] in COUPLED_KNOBS)
+               or (p.name == "algo.gamma" and run.env.get("reward") == "shaped")]
     if len(coupled) < 2:
         return
     ends: list[list[Any]] = []
