@@ -34,7 +34,7 @@ def test_paper_grid_is_the_papers_setup() -> None:
 
 
 def test_every_reproduction_grid_has_its_planner_ceiling_on_the_same_layouts() -> None:
-    from sb3_pcdqn.experiments.report import LAYOUT_KNOBS
+    from sb3_pcdqn.experiments.ceiling import LAYOUT_KNOBS
 
     for name in ("paper", "tan2008", "scale"):
         runs = load_grid(GRIDS / f"{name}.yaml").runs()

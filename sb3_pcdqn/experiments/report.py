@@ -50,11 +50,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import yaml
 from matplotlib.axes import Axes
 from scipy import stats
 
 from sb3_pcdqn.experiments import scaling
+from sb3_pcdqn.experiments.ceiling import PlannerLayouts, planner_layouts, planner_shares
 from sb3_pcdqn.experiments.figures import BAND_LABEL, FONT, agg_figure, save_figure, style_axes
 from sb3_pcdqn.experiments.files import write_atomic
 from sb3_pcdqn.experiments.intervals import (
@@ -114,7 +114,7 @@ def summary_table(intervals: pd.DataFrame, planners: PlannerLayouts | None = Non
 
     A seed's last interval is its own last complete one. Cells keep their order of first appearance.
 
-    ``planners`` maps each variant of the grid to its layout key (:func:`planner_layouts`); the planner
+    ``planners`` maps each variant of the grid to its layout key (:func:`~.ceiling.planner_layouts`); the planner
     cell that matches a cell has the same values on every other axis, a planner variant with the same
     layout key, and the seeds in common are the layouts compared: the share is the cell's mean final
     success over those seeds divided by the planner's (the same trials of the same worlds, since a
@@ -146,57 +146,8 @@ def summary_table(intervals: pd.DataFrame, planners: PlannerLayouts | None = Non
         })
         finals.append(dict(zip(last["seed"].astype(int).tolist(), final_success.tolist())))
     if planners is not None and "variant" in axes:
-        _planner_shares(rows, finals, axes, planners)
+        planner_shares(rows, finals, axes, planners)
     return pd.DataFrame(rows, columns=[*axes, *SUMMARY_COLUMNS])
-
-
-def _planner_shares(rows: list[dict[str, Any]], finals: list[dict[int, float]], axes: Sequence[str],
-                    planners: PlannerLayouts) -> None:
-    kinds, layouts = planners
-    others = [a for a in axes if a != "variant"]
-    for row, final in zip(rows, finals):
-        for candidate, planned in zip(rows, finals):
-            if candidate["variant"] not in kinds or any(candidate[a] != row[a] for a in others):
-                continue
-            if layouts.get(candidate["variant"]) != layouts.get(row["variant"]):
-                continue
-            seeds = sorted(set(final) & set(planned))
-            ceiling = sum(planned[s] for s in seeds)
-            if seeds and ceiling > 0:
-                row["final_success_vs_planner"] = sum(final[s] for s in seeds) / ceiling
-            break
-
-
-PlannerLayouts = tuple[set[str], dict[str, tuple[Any, ...]]]
-"""The planner variants of a grid and every variant's layout key (:func:`planner_layouts`)."""
-
-LAYOUT_KNOBS = ("size", "n_agents", "n_mines", "n_targets", "min_start_distance")
-"""The env knobs that decide a trial's layout (with the seed, the world and the trial's number)."""
-
-
-def planner_layouts(out_dir: str | Path) -> PlannerLayouts | None:
-    """From a grid folder's ``grid.yaml``: its variants whose learner is ``planner``, and each variant's
-    :data:`LAYOUT_KNOBS` (the grid's ``env`` under the variant's); None without a planner variant."""
-    path = Path(out_dir) / "grid.yaml"
-    if not path.is_file():
-        return None
-    try:
-        grid = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError:
-        return None
-    variants = grid.get("variants") if isinstance(grid, dict) else None
-    if not isinstance(variants, dict):
-        return None
-    top: dict[str, Any] = grid["env"] if isinstance(grid.get("env"), dict) else {}
-    kinds, layouts = set(), {}
-    for name, variant in variants.items():
-        variant = variant if isinstance(variant, dict) else {}
-        own: dict[str, Any] = variant["env"] if isinstance(variant.get("env"), dict) else {}
-        env = {**top, **own}
-        layouts[str(name)] = tuple(env.get(knob) for knob in LAYOUT_KNOBS)
-        if variant.get("learner") == "planner":
-            kinds.add(str(name))
-    return (kinds, layouts) if kinds else None
 
 
 def summary_markdown(summary: pd.DataFrame) -> str:
