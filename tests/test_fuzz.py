@@ -489,6 +489,7 @@ def _small_worlds(draw: st.DrawFn) -> tuple[dict[str, Any], int, int | None]:
         "evaporation": draw(st.floats(1e-3, 1)), "diffusion": draw(st.floats(0, 1)), "eps_min": eps_min,
         "eps_max": eps_max, "eps_0": draw(st.floats(1e-3, eps_max)), "c": draw(st.floats(0.01, 2)),
         "potential_gamma": draw(st.floats(0, 1)), "reward": draw(st.sampled_from(REWARDS)),
+        "timeout_penalty": draw(st.floats(0, 1)), "observe_time": draw(st.booleans()),
     }
     return knobs, draw(st.integers(1, 3)), draw(st.one_of(st.none(), st.integers(0, 2**63 - 1)))
 

@@ -78,10 +78,16 @@ class MinefieldConfig:
     :param potential_gamma: the discount of the potential-based terms; set it to the learner's gamma (a grid
         run does, unless its ``env`` sets it).
     :param reward: ``"paper"``: eq. 11-14 as the paper writes them (r_attractor as ``attractor_reward`` says);
-        ``"shaped"``: the form whose optimum is to arrive: r_range and r_attractor as potential-based
-        shaping with a potential of 0 once an agent has arrived, hit a mine or collided, and r_turn,
-        r_close and r_stop divided by ``max_steps``, so that their weights bound what a whole trial can
-        cost (docs/environment.md, "The shaped reward"); ``attractor_reward`` is not read.
+        ``"shaped"``: the form whose optimum is to arrive: a time-out is a failure that ends the agent's
+        trial (``-timeout_penalty``, terminal, not a truncation), r_range and r_attractor are
+        potential-based shaping with a potential of 0 on every agent's terminal step, and r_turn,
+        r_close and r_stop are divided by ``max_steps``, so that their weights bound what a whole trial
+        can cost (docs/environment.md, "The shaped reward"); ``attractor_reward`` is not read.
+    :param timeout_penalty: under ``reward="shaped"``, the reward of a time-out is ``-timeout_penalty``,
+        in [0, 1] (a mine or a collision is -1); not read under ``reward="paper"``.
+    :param observe_time: add one observation column, the steps of the trial so far / ``max_steps``
+        (the last column; docs/environment.md, Observation). With a time-out that ends the trial, as
+        under ``reward="shaped"``, it is what lets an agent tell how close the time limit is.
     """
 
     size: int = 16
@@ -114,6 +120,8 @@ class MinefieldConfig:
     attractor_reward: str = "paper"
     potential_gamma: float = 0.99
     reward: str = "paper"
+    timeout_penalty: float = 1.0
+    observe_time: bool = False
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> MinefieldConfig:
@@ -142,7 +150,7 @@ class MinefieldConfig:
     @property
     def obs_dim(self) -> int:
         """Length of the observation vector (see ``sb3_pcdqn.envs.sim`` for the layout table)."""
-        return 30 + (self.n_agents if self.id_encoding == "onehot" else 1)
+        return 30 + (self.n_agents if self.id_encoding == "onehot" else 1) + (1 if self.observe_time else 0)
 
     # ---------------------------------------------------------------- validation
     def validate(self) -> None:
@@ -191,33 +199,36 @@ class MinefieldConfig:
         _choice("attractor_reward", self.attractor_reward, ATTRACTOR_REWARDS)
         _real_in("potential_gamma", self.potential_gamma, 0.0, 1.0, "[0, 1]")
         _choice("reward", self.reward, REWARDS)
+        _real_in("timeout_penalty", self.timeout_penalty, 0.0, 1.0, "[0, 1]")
+        if not isinstance(self.observe_time, bool):
+            raise ValueError(f"observe_time must be true or false, got {short_repr(self.observe_time)}")
         if self.reward == "shaped":
             self._check_shaped_bounds()
 
     def _check_shaped_bounds(self) -> None:
         """The two inequalities that make arriving the best outcome of a trial under ``reward="shaped"``
         (derived in docs/environment.md, "The shaped reward"): the most a trial's step costs can add up
-        to, ``turn_penalty + stop_penalty + sigma``, must stay below the least an arrival is worth
-        against a time-out at the attractor (discounted), and below what separates arriving from failing
-        once the potential terms' undiscounted slack is counted."""
+        to, ``turn_penalty + stop_penalty + sigma``, must stay below what separates the latest arrival
+        from the mildest failure, a time-out at the last step (discounted), and below what separates
+        arriving from failing once the potential terms' undiscounted slack is counted."""
         costs = self.turn_penalty + self.stop_penalty + self.sigma
         beta = self.beta if self.pheromone else 0.0
-        gamma, steps = self.potential_gamma, self.max_steps
-        least_arrival = gamma ** (steps - 1) * (1.0 - beta)
-        if not costs < least_arrival:
+        gamma, steps, gap = self.potential_gamma, self.max_steps, 1.0 + self.timeout_penalty
+        least_gap = gamma ** (steps - 1) * gap
+        if not costs < least_gap:
             raise ValueError(
                 f"reward='shaped' needs turn_penalty + stop_penalty + sigma ({costs:.4g}, the most a trial's step "
-                f"costs add up to) below potential_gamma ** (max_steps - 1) * (1 - beta) ({least_arrival:.4g}, the "
-                "least an arrival is worth against a time-out); lower those weights, max_steps or beta, or raise "
-                "potential_gamma"
+                f"costs add up to) below potential_gamma ** (max_steps - 1) * (1 + timeout_penalty) ({least_gap:.4g}, "
+                "what an arrival is worth against a time-out, both at the last step); lower those weights or "
+                "max_steps, or raise potential_gamma or timeout_penalty"
             )
         slack = (1.0 - gamma) * (steps - 1) * (self.lambda_ + beta)
-        if not costs + slack < 2.0:
+        if not costs + slack < gap:
             raise ValueError(
                 f"reward='shaped' needs turn_penalty + stop_penalty + sigma + (1 - potential_gamma) * (max_steps - 1)"
-                f" * (lambda_ + beta) ({costs + slack:.4g}) below 2, the gap between arriving and failing, so that "
-                "no undiscounted trial sum of a failure beats an arrival; lower those weights or max_steps, or "
-                "raise potential_gamma"
+                f" * (lambda_ + beta) ({costs + slack:.4g}) below 1 + timeout_penalty ({gap:.4g}), the gap between "
+                "arriving and the mildest failure, so that no undiscounted trial sum of a failure beats an arrival; "
+                "lower those weights or max_steps, or raise potential_gamma or timeout_penalty"
             )
 
 

@@ -523,25 +523,28 @@ class MinefieldCore:
                 shaped -= c.stop_penalty * stopped
             reward = np.where(still, shaped, 0.0).astype(np.float32)
         else:
-            reward = self._shaped_reward(x0, y0, was_active, still, turn_steps, stopped, sonar)
+            reward = self._shaped_reward(x0, y0, was_active, still & ~timed_out, still, turn_steps, stopped, sonar)
+            reward[timed_out] -= c.timeout_penalty  # a time-out is a failure under the shaped form
         reward[arrived] += 1.0
         reward[hit | collided] -= 1.0
         if timed_out.any():  # the survivors leave the field at the time limit
             self._grid_flat[cells[timed_out]] = 0
         return StepResult(was_active, out, world_done, reward, still, sonar)
 
-    def _shaped_reward(self, x0: np.ndarray, y0: np.ndarray, was_active: np.ndarray, still: np.ndarray,
-                       turn_steps: np.ndarray, stopped: np.ndarray, sonar: np.ndarray) -> np.ndarray:
-        """``reward="shaped"`` without its terminal +1 / -1 (K, N): the step costs of the agents in the
-        otherwise branch, divided by ``max_steps``, plus F_range = potential_gamma Phi(s') - Phi(s) for every
-        agent that was on the field, Phi = -lambda_ * (distance to its own target) / (size sqrt 2), and
-        Phi(s') = 0 for an agent that arrived, hit a mine or collided (a time-out keeps it: a truncation)."""
+    def _shaped_reward(self, x0: np.ndarray, y0: np.ndarray, was_active: np.ndarray, stays: np.ndarray,
+                       otherwise: np.ndarray, turn_steps: np.ndarray, stopped: np.ndarray,
+                       sonar: np.ndarray) -> np.ndarray:
+        """``reward="shaped"`` without its terminal rewards (K, N): the step costs of the agents in the
+        otherwise branch (``otherwise``: on the field after the move, time-outs included), divided by
+        ``max_steps``, plus F_range = potential_gamma Phi(s') - Phi(s) for every agent that was on the field,
+        Phi = -lambda_ * (distance to its own target) / (size sqrt 2), and Phi(s') = 0 on an agent's terminal
+        step (``stays`` is False: it arrived, hit a mine, collided or timed out)."""
         c = self.config
         costs = self._turn_coef * turn_steps - c.sigma * sonar.max(axis=0)
         if c.stop_penalty:
             costs = costs - c.stop_penalty * stopped
         before = self._range_coef * np.hypot(x0 - self.own_target_x, y0 - self.own_target_y)
         after = self._range_coef * np.hypot(self.x - self.own_target_x, self.y - self.own_target_y)
-        shaping = c.potential_gamma * np.where(still, after, 0.0) - before
-        reward = np.where(still, costs / c.max_steps, 0.0) + np.where(was_active, shaping, 0.0)
+        shaping = c.potential_gamma * np.where(stays, after, 0.0) - before
+        reward = np.where(otherwise, costs / c.max_steps, 0.0) + np.where(was_active, shaping, 0.0)
         return reward.astype(np.float32)

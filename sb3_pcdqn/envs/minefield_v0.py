@@ -5,7 +5,8 @@ N agents (``agent_0`` .. ``agent_{N-1}``; 4 by default) start on a square field 
 at once, one cell in one of 8 compass directions (``Discrete(8)``; with ``actions="turn5"``,
 ``Discrete(5)``: turn, then move one cell). An agent that arrives (+1), steps on a mine (-1) or lands
 on the cell of another agent (-1 for both) leaves the field: it is *terminated*. The agents still on
-the field at ``max_steps`` are *truncated*. On other steps an agent gets the paper's shaped reward
+the field at ``max_steps`` are *truncated* (*terminated*, with a failure's reward, under
+``reward="shaped"``). On other steps an agent gets the paper's shaped reward
 (eq. 11-14: turn, sonar-proximity, stop and range penalties, plus the pull of its pheromone
 attractor). Each agent observes a float32 vector: sonar to mines and to other agents on 8 rays, the
 offset to its target, the pheromone attractor it senses, its last move and its id (the table in

@@ -3,10 +3,11 @@
 Agents are named ``agent_0`` .. ``agent_{N-1}``; every agent observes the float32 vector documented
 in :mod:`sb3_pcdqn.envs.sim` and acts in ``Discrete(8)`` (``compass8``) or ``Discrete(5)``
 (``turn5``). An agent that arrives, hits a mine or collides is *terminated*; at ``max_steps`` the
-agents still on the field are *truncated*. Done agents leave ``env.agents``; ``infos[agent]["outcome"]``
-names how each one ended. With ``pheromone=True`` (the default) the env holds the pheromone medium
-exactly as :class:`~sb3_pcdqn.envs.vec_env.MinefieldVecEnv` does. ``state()`` is every agent's
-observation stacked, in ``state_space``.
+agents still on the field are *truncated* (``reward="paper"``) or *terminated* (``reward="shaped"``,
+where a time-out is a failure that ends the agent's trial). Done agents leave ``env.agents``;
+``infos[agent]["outcome"]`` names how each one ended. With ``pheromone=True`` (the default) the env
+holds the pheromone medium exactly as :class:`~sb3_pcdqn.envs.vec_env.MinefieldVecEnv` does.
+``state()`` is every agent's observation stacked, in ``state_space``.
 
 Actions
     ``step(actions)`` takes a dict with one action for every agent in ``env.agents``: a Python int, a
@@ -136,13 +137,14 @@ class MinefieldParallelEnv(ParallelEnv):
         self._obs = obs[0]
         out = res.outcome[0]
         observations, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
+        truncates = self.sim.config.reward != "shaped"  # a shaped time-out is terminal
         for name in acting:
             i = self._index[name]
             code = int(out[i])
             observations[name] = self._obs[i]
             rewards[name] = float(reward[0, i])
-            terms[name] = code != 0 and code != TIMEOUT
-            truncs[name] = code == TIMEOUT
+            terms[name] = code != 0 and (code != TIMEOUT or not truncates)
+            truncs[name] = code == TIMEOUT and truncates
             infos[name] = {"outcome": OUTCOMES[code - 1]} if code else {}
         self.agents = [a for a in acting if out[self._index[a]] == 0]
         self._live = {a: self._index[a] for a in self.agents}

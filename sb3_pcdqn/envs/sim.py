@@ -14,6 +14,8 @@ columns    content
 22-29      last move direction, one-hot (all 0 before the first move)
 30-        agent id: one-hot over n_agents (``id_encoding="onehot"``), or one column
            id / (n_agents - 1) (``"scalar"``, 0 for a single agent)
+last       with ``observe_time`` only: the steps of the trial so far / max_steps (0 on a trial's
+           first observation)
 =========  =====================================================================================
 
 One step (:meth:`MinefieldSim.step`): the world moves and resolves outcomes (:mod:`.core`);
@@ -26,7 +28,8 @@ With ``attractor_reward="potential"`` the attractor term is instead the potentia
 F = potential_gamma * Phi(s') - Phi(s) (Ng, Harada and Russell, 1999), Phi = beta / max(1, distance
 from the agent's cell to the attractor it holds), 0 without one. Phi(s) uses the cell before the move
 and the attractor held then; Phi(s') the new cell and the attractor selected after the step, 0 for an
-agent that left the field (arrived, hit a mine, collided). F is added for every agent that was on the
+agent that left the field (arrived, hit a mine, collided; under ``reward="shaped"`` also timed out,
+since a time-out is terminal there). F is added for every agent that was on the
 field, in either branch of eq. 11, since shaping leaves the optimal policy unchanged only when it
 is paid on every transition. Eq. 14 as written pays beta / max(1, d) on every step near an
 attractor, which can make staying near the medium worth more than arriving (see
@@ -43,7 +46,7 @@ import numpy as np
 
 from sb3_pcdqn.envs import _rng
 from sb3_pcdqn.envs.config import MinefieldConfig
-from sb3_pcdqn.envs.core import ARRIVED, MinefieldCore, StepResult
+from sb3_pcdqn.envs.core import ARRIVED, TIMEOUT, MinefieldCore, StepResult
 from sb3_pcdqn.envs.pheromone import PheromoneField
 
 OBS_SONAR = slice(0, 16)
@@ -142,6 +145,8 @@ class MinefieldSim:
             self._select(res.otherwise)
             if potential:
                 has = self.att_has & res.otherwise
+                if c.reward == "shaped":  # a time-out is terminal: its potential is 0
+                    has &= res.outcome != TIMEOUT
                 d = np.hypot(core.x - self.att_x, core.y - self.att_y)
                 after = np.where(has, c.beta / np.maximum(1.0, d), 0.0)
                 shaping = np.where(res.was_active, c.potential_gamma * after - before, 0.0)
@@ -183,5 +188,9 @@ class MinefieldSim:
         else:
             cols[OBS_ATTRACTOR] = 0.0
         cols[OBS_LAST_MOVE] = core.last_dir[sel][None] == self._dirs
-        cols[OBS_ID_START:] = self._id_cols
+        if c.observe_time:
+            cols[OBS_ID_START:-1] = self._id_cols
+            cols[-1] = (core.t[sel] / c.max_steps)[:, None]
+        else:
+            cols[OBS_ID_START:] = self._id_cols
         return cols.transpose(1, 2, 0).copy()

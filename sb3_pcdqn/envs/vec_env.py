@@ -8,7 +8,8 @@ Slot life cycle
     - on the step its agent arrives, hits a mine, collides or times out, the slot returns
       ``done=True`` with ``infos[i]["terminal_observation"]``, ``infos[i]["outcome"]`` (one of
       ``"arrived"``, ``"hit_mine"``, ``"collision"``, ``"timeout"``), ``"TimeLimit.truncated"`` (True
-      for a timeout, so SB3 bootstraps it), and Monitor-style ``"episode"`` and ``"is_success"``;
+      for a timeout under ``reward="paper"``, so SB3 bootstraps it; False under ``reward="shaped"``,
+      where a time-out is a terminal failure), and Monitor-style ``"episode"`` and ``"is_success"``;
     - until its world's trial ends the slot is *padding*: its observation is all zeros, its action is
       ignored, its reward is 0 and ``infos[i]["padding"] = True``; padding steps return
       ``done=False``, except the last one (the step its world's trial ends), which returns
@@ -127,13 +128,14 @@ class MinefieldVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{"padding": True} if p else {} for p in (~was_active).tolist()]
         if finished.size:
             now = round(time.time() - self._t_start, 6)
+            truncates = self.config.reward != "shaped"  # a shaped time-out is terminal
             rets = self._agent_return.reshape(n)[finished].tolist()
             lens = self._agent_length.reshape(n)[finished].tolist()
             for j, (i, code) in enumerate(zip(finished.tolist(), outcome[finished].tolist())):
                 infos[i] = {
                     "terminal_observation": terminal[j],
                     "outcome": OUTCOMES[code - 1],
-                    "TimeLimit.truncated": code == TIMEOUT,
+                    "TimeLimit.truncated": code == TIMEOUT and truncates,
                     "is_success": code == ARRIVED,
                     "episode": {"r": rets[j], "l": lens[j], "t": now},
                 }

@@ -54,7 +54,8 @@ MAX_HEARTBEAT_S = 3600
 # eps_0 <= eps_max, ...): a search over several of them is checked at every corner of its box
 COUPLED_KNOBS = ("size", "n_agents", "n_targets", "n_mines", "min_start_distance", "eps_0", "eps_min", "eps_max",
                  # the bounds of reward="shaped" (each monotone in each of these; algo.gamma sets potential_gamma)
-                 "max_steps", "turn_penalty", "stop_penalty", "sigma", "lambda_", "beta", "potential_gamma")
+                 "max_steps", "turn_penalty", "stop_penalty", "sigma", "lambda_", "beta", "potential_gamma",
+                 "timeout_penalty")
 
 
 @dataclass(frozen=True)

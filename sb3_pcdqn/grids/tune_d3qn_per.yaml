@@ -1,10 +1,10 @@
 # Fair tuning, the medium off: D3QN-PER (PCDQN without pheromone) on the paper's task under
-# reward: shaped, over the RL knobs and the range potential's scale. tune_pcdqn.yaml searches the same
-# knobs with the same ranges, budget and seeds, plus the medium's. Each Optuna trial trains two seeds
-# for 1000 trials; the objective is the mean success over their last 300, a success that the run
-# reached by trial 700-1000 (the paper's 90% mark is at 700 trials).
+# reward: shaped with the elapsed time observed, over the RL knobs and the range potential's scale.
+# tune_pcdqn.yaml searches the same knobs with the same ranges, budget and seeds, plus the medium's.
+# Each Optuna trial trains two seeds for 1000 trials; the objective is the mean success over their
+# last 300, a success that the run reached by trial 700-1000 (the paper's 90% mark is at 700 trials).
 name: tune_d3qn_per
-env: {n_agents: 4, size: 16, n_mines: 15, reward: shaped, pheromone: false}
+env: {n_agents: 4, size: 16, n_mines: 15, reward: shaped, observe_time: true, pheromone: false}
 train: {trials: 1000, interval: 100, n_worlds: 1}
 grid: {seed: [0, 1]}
 search:

@@ -1,10 +1,11 @@
-# Fair tuning, the medium on: PCDQN on the paper's task under reward: shaped, over the RL knobs, the
-# range potential's scale and the medium's knobs (beta, rho, diffusion, c). tune_d3qn_per.yaml searches
-# the same RL and reward knobs with the same ranges, budget and seeds, without the medium. Each Optuna
-# trial trains two seeds for 1000 trials; the objective is the mean success over their last 300, a
-# success that the run reached by trial 700-1000 (the paper's 90% mark is at 700 trials).
+# Fair tuning, the medium on: PCDQN on the paper's task under reward: shaped with the elapsed time
+# observed, over the RL knobs, the range potential's scale and the medium's knobs (beta, rho,
+# diffusion, c). tune_d3qn_per.yaml searches the same RL and reward knobs with the same ranges, budget
+# and seeds, without the medium. Each Optuna trial trains two seeds for 1000 trials; the objective is
+# the mean success over their last 300, a success that the run reached by trial 700-1000 (the paper's
+# 90% mark is at 700 trials).
 name: tune_pcdqn
-env: {n_agents: 4, size: 16, n_mines: 15, reward: shaped}
+env: {n_agents: 4, size: 16, n_mines: 15, reward: shaped, observe_time: true}
 train: {trials: 1000, interval: 100, n_worlds: 1}
 grid: {seed: [0, 1]}
 search:
