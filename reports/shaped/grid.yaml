@@ -15,15 +15,38 @@ variants:
     learner: pcdqn
     env: {}
     algo: {}
-  solo:
+  timed:
     learner: pcdqn
     env:
-      n_agents: 1
+      observe_time: true
+    algo: {}
+  timed_free:
+    learner: pcdqn
+    env:
+      observe_time: true
+      timeout_penalty: 0.0
     algo: {}
   nomines:
     learner: pcdqn
     env:
       n_mines: 0
+    algo: {}
+  timed_nomines:
+    learner: pcdqn
+    env:
+      n_mines: 0
+      observe_time: true
+    algo: {}
+  solo:
+    learner: pcdqn
+    env:
+      n_agents: 1
+    algo: {}
+  timed_solo:
+    learner: pcdqn
+    env:
+      n_agents: 1
+      observe_time: true
     algo: {}
   paper_nomines:
     learner: pcdqn
@@ -31,26 +54,15 @@ variants:
       n_mines: 0
       reward: paper
     algo: {}
-  g95:
-    learner: pcdqn
-    env: {}
-    algo:
-      gamma: 0.95
-  g90:
-    learner: pcdqn
-    env:
-      turn_penalty: 0.01
-      stop_penalty: 0.01
-      sigma: 0.01
-    algo:
-      gamma: 0.9
 grid:
   variant:
   - base
-  - solo
+  - timed
+  - timed_free
   - nomines
+  - timed_nomines
+  - solo
+  - timed_solo
   - paper_nomines
-  - g95
-  - g90
   seed:
   - 0

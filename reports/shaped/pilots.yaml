@@ -5,17 +5,13 @@ env: {n_agents: 4, size: 16, n_mines: 15, reward: shaped, pheromone: false}
 train: {trials: 2000, interval: 100, n_worlds: 1}
 variants:
   base: {}
-  solo:
-    env: {n_agents: 1}
-  nomines:
-    env: {n_mines: 0}
-  paper_nomines:
-    env: {n_mines: 0, reward: paper}
-  g95:
-    algo: {gamma: 0.95}
-  g90:
-    algo: {gamma: 0.9}
-    env: {turn_penalty: 0.01, stop_penalty: 0.01, sigma: 0.01}
+  timed: {env: {observe_time: true}}
+  timed_free: {env: {observe_time: true, timeout_penalty: 0.0}}
+  nomines: {env: {n_mines: 0}}
+  timed_nomines: {env: {n_mines: 0, observe_time: true}}
+  solo: {env: {n_agents: 1}}
+  timed_solo: {env: {n_agents: 1, observe_time: true}}
+  paper_nomines: {env: {n_mines: 0, reward: paper}}
 grid:
-  variant: [base, solo, nomines, paper_nomines, g95, g90]
+  variant: [base, timed, timed_free, nomines, timed_nomines, solo, timed_solo, paper_nomines]
   seed: [0]
