@@ -13,7 +13,12 @@ variants:
     env: {lambda_: 1.47, beta: 0.475, evaporation: 0.959, diffusion: 0.225, c: 0.731}
     algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
            exploration_final_eps: 0.00565, batch_size: 64, train_freq: 2, n_steps: 1, gamma: 0.995}
+  # pcdqn's tuned values with the medium off: what the medium adds to them
+  pcdqn_off:
+    env: {pheromone: false, lambda_: 1.47, beta: 0.475, evaporation: 0.959, diffusion: 0.225, c: 0.731}
+    algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
+           exploration_final_eps: 0.00565, batch_size: 64, train_freq: 2, n_steps: 1, gamma: 0.995}
   planner: {learner: planner, env: {pheromone: false}}
 grid:
-  variant: [d3qn_per, pcdqn, planner]
+  variant: [d3qn_per, pcdqn, pcdqn_off, planner]
   seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -42,6 +42,24 @@ variants:
       train_freq: 2
       n_steps: 1
       gamma: 0.995
+  pcdqn_off:
+    learner: pcdqn
+    env:
+      pheromone: false
+      lambda_: 1.47
+      beta: 0.475
+      evaporation: 0.959
+      diffusion: 0.225
+      c: 0.731
+    algo:
+      learning_rate: 0.000135
+      target_update_interval: 2083
+      exploration_fraction: 0.0666
+      exploration_final_eps: 0.00565
+      batch_size: 64
+      train_freq: 2
+      n_steps: 1
+      gamma: 0.995
   planner:
     learner: planner
     env:
@@ -51,6 +69,7 @@ grid:
   variant:
   - d3qn_per
   - pcdqn
+  - pcdqn_off
   - planner
   seed:
   - 0
