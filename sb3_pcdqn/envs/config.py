@@ -148,6 +148,12 @@ class MinefieldConfig:
         return 8 if self.actions == "compass8" else 5
 
     @property
+    def terminal_timeout(self) -> bool:
+        """Whether a time-out ends an agent's trial as a terminal state (``reward="shaped"``: potential 0,
+        no bootstrap) rather than as a truncation (``reward="paper"``)."""
+        return self.reward == "shaped"
+
+    @property
     def obs_dim(self) -> int:
         """Length of the observation vector (see ``sb3_pcdqn.envs.sim`` for the layout table)."""
         return 30 + (self.n_agents if self.id_encoding == "onehot" else 1) + (1 if self.observe_time else 0)

@@ -523,7 +523,7 @@ class MinefieldCore:
                 shaped -= c.stop_penalty * stopped
             reward = np.where(still, shaped, 0.0).astype(np.float32)
         else:
-            reward = self._shaped_reward(x0, y0, was_active, still & ~timed_out, still, turn_steps, stopped, sonar)
+            reward = self._shaped_reward(x0, y0, was_active, self.active, still, turn_steps, stopped, sonar)
             reward[timed_out] -= c.timeout_penalty  # a time-out is a failure under the shaped form
         reward[arrived] += 1.0
         reward[hit | collided] -= 1.0

@@ -137,7 +137,7 @@ class MinefieldParallelEnv(ParallelEnv):
         self._obs = obs[0]
         out = res.outcome[0]
         observations, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
-        truncates = self.sim.config.reward != "shaped"  # a shaped time-out is terminal
+        truncates = not self.sim.config.terminal_timeout
         for name in acting:
             i = self._index[name]
             code = int(out[i])

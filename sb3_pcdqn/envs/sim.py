@@ -46,7 +46,7 @@ import numpy as np
 
 from sb3_pcdqn.envs import _rng
 from sb3_pcdqn.envs.config import MinefieldConfig
-from sb3_pcdqn.envs.core import ARRIVED, TIMEOUT, MinefieldCore, StepResult
+from sb3_pcdqn.envs.core import ARRIVED, MinefieldCore, StepResult
 from sb3_pcdqn.envs.pheromone import PheromoneField
 
 OBS_SONAR = slice(0, 16)
@@ -144,9 +144,8 @@ class MinefieldSim:
             self.field.step()
             self._select(res.otherwise)
             if potential:
-                has = self.att_has & res.otherwise
-                if c.reward == "shaped":  # a time-out is terminal: its potential is 0
-                    has &= res.outcome != TIMEOUT
+                # Phi(s') = 0 off the field; a terminal time-out has left it, a truncated one has not
+                has = self.att_has & (core.active if c.terminal_timeout else res.otherwise)
                 d = np.hypot(core.x - self.att_x, core.y - self.att_y)
                 after = np.where(has, c.beta / np.maximum(1.0, d), 0.0)
                 shaping = np.where(res.was_active, c.potential_gamma * after - before, 0.0)
@@ -188,9 +187,7 @@ class MinefieldSim:
         else:
             cols[OBS_ATTRACTOR] = 0.0
         cols[OBS_LAST_MOVE] = core.last_dir[sel][None] == self._dirs
+        cols[OBS_ID_START : OBS_ID_START + len(self._id_cols)] = self._id_cols
         if c.observe_time:
-            cols[OBS_ID_START:-1] = self._id_cols
             cols[-1] = (core.t[sel] / c.max_steps)[:, None]
-        else:
-            cols[OBS_ID_START:] = self._id_cols
         return cols.transpose(1, 2, 0).copy()

@@ -128,7 +128,7 @@ class MinefieldVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{"padding": True} if p else {} for p in (~was_active).tolist()]
         if finished.size:
             now = round(time.time() - self._t_start, 6)
-            truncates = self.config.reward != "shaped"  # a shaped time-out is terminal
+            truncates = not self.config.terminal_timeout
             rets = self._agent_return.reshape(n)[finished].tolist()
             lens = self._agent_length.reshape(n)[finished].tolist()
             for j, (i, code) in enumerate(zip(finished.tolist(), outcome[finished].tolist())):
