@@ -5,14 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
 
+from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.experiments.ceiling import LAYOUT_KNOBS
 from sb3_pcdqn.experiments.grid_file import load_grid
 from sb3_pcdqn.experiments.tune_config import load_tune
 
 GRIDS = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids"
+REPORTS = Path(__file__).resolve().parents[1] / "reports"
+SHAPED = ("paper_shaped", "tan2008_shaped", "scale_shaped")  # the reproduction grids under reward: shaped
 
 
-@pytest.mark.parametrize(("name", "n_runs"), [("smoke", 4), ("paper", 90), ("tan2008", 9), ("scale", 108),
+@pytest.mark.parametrize(("name", "n_runs"), [("smoke", 4), ("paper", 90), ("tan2008", 30), ("scale", 360),
                                             ("findings", 40)])
 def test_shipped_grid_expands(name: str, n_runs: int) -> None:
     runs = load_grid(GRIDS / f"{name}.yaml").runs()
@@ -34,13 +39,62 @@ def test_paper_grid_is_the_papers_setup() -> None:
 
 
 def test_every_reproduction_grid_has_its_planner_ceiling_on_the_same_layouts() -> None:
-    from sb3_pcdqn.experiments.ceiling import LAYOUT_KNOBS
-
-    for name in ("paper", "tan2008", "scale"):
+    for name in ("paper", "tan2008", "scale") + SHAPED:
         runs = load_grid(GRIDS / f"{name}.yaml").runs()
         planned = {(tuple(r.env[k] for k in LAYOUT_KNOBS), r.seed) for r in runs if r.learner == "planner"}
         for run in runs:
             assert (tuple(run.env[k] for k in LAYOUT_KNOBS), run.seed) in planned, (name, run.run_id)
+
+
+@pytest.mark.parametrize(("name", "n_runs"), [("paper_shaped", 100), ("tan2008_shaped", 40), ("scale_shaped", 270)])
+def test_shaped_grid_expands_and_runs_the_shaped_form(name: str, n_runs: int) -> None:
+    runs = load_grid(GRIDS / f"{name}.yaml").runs()
+    assert len(runs) == n_runs and sorted({r.seed for r in runs}) == list(range(10))
+    assert {(r.env["reward"], r.env["observe_time"]) for r in runs} == {("shaped", True)}
+    literal = {r.cell["variant"]: r for r in load_grid(GRIDS / f"{name.removesuffix('_shaped')}.yaml").runs()}
+    if name != "scale_shaped":  # the same tasks as the literal grid, variant by variant
+        for run in runs:
+            if run.cell["variant"] == "pcdqn_off":  # not in the literal grid: pcdqn's values, the medium off
+                assert not run.env["pheromone"]
+                continue
+            twin = literal[run.cell["variant"]]
+            assert run.learner == twin.learner and run.env["pheromone"] == twin.env["pheromone"]
+            assert {k: run.env[k] for k in LAYOUT_KNOBS + ("actions", "max_steps")} == \
+                   {k: twin.env[k] for k in LAYOUT_KNOBS + ("actions", "max_steps")}
+
+
+def _three_digits(value: float) -> float:
+    return float(f"{value:.3g}")
+
+
+def test_shaped_grids_use_each_learners_own_tuned_values() -> None:
+    """pcdqn (and pcdqn_off, its values with the medium off) takes reports/tune/pcdqn/best.yaml, every other
+    learner reports/tune/d3qn_per's, to 3 significant digits; the one exception is d3qn_per's lambda_ on
+    scale_shaped's 64x64 field."""
+    best = {}
+    for study in ("pcdqn", "d3qn_per"):
+        values = yaml.safe_load((REPORTS / "tune" / study / "best.yaml").read_text())
+        best[study] = ({k: _three_digits(v) if isinstance(v, float) else v for k, v in values["algo"].items()},
+                       {k: _three_digits(v) for k, v in values["env"].items()})
+    for name in SHAPED:
+        for run in load_grid(GRIDS / f"{name}.yaml").runs():
+            if run.learner == "planner":
+                continue
+            tuned_as = "pcdqn" if run.cell["variant"].startswith("pcdqn") else "d3qn_per"
+            assert run.env["pheromone"] == (tuned_as == "pcdqn" and run.cell["variant"] != "pcdqn_off")
+            algo, env = best[tuned_as]
+            if run.cell["variant"] == "d3qn_per64":
+                env = {**env, "lambda_": 1.0}
+            assert {k: run.env[k] for k in env} == env, (name, run.run_id)
+            shared = {k: v for k, v in algo.items() if k != "n_steps" or run.learner != "qrdqn"}  # qrdqn has none
+            assert {k: run.algo.get(k) for k in shared} == shared, (name, run.run_id)
+            assert run.env["potential_gamma"] == run.algo["gamma"]
+
+
+def test_d3qn_per_64_needs_its_cut_lambda() -> None:
+    with pytest.raises(ValueError, match=r"below 1 \+ timeout_penalty"):  # 0.14 + 0.013 * 119 * 1.34 = 2.21
+        MinefieldConfig.from_kwargs(reward="shaped", size=64, n_mines=240, max_steps=120, lambda_=1.34,
+                                    pheromone=False, potential_gamma=0.987)
 
 
 def test_shipped_tune_file_searches_the_papers_knobs() -> None:

@@ -1,5 +1,5 @@
 # More agents and larger fields at the paper's mine density (15 mines per 256 cells): 4, 16 and 64
-# agents on 16x16, 32x32 and 64x64 fields, pheromone on and off, three seeds. Agent ids are one
+# agents on 16x16, 32x32 and 64x64 fields, pheromone on and off, ten seeds. Agent ids are one
 # scalar (a one-hot over 64 agents would dominate the observation). A trial's length grows with the
 # field's side (30 steps per 16 cells), so that a far target stays as reachable as on the paper's field.
 # plannerNN is the ceiling on fieldNN's layouts: a baseline that sees the whole field (not a learner).
@@ -17,4 +17,4 @@ grid:
   variant: [field16, field32, field64, planner16, planner32, planner64]
   env.n_agents: [4, 16, 64]
   env.pheromone: [true, false]
-  seed: [0, 1, 2]
+  seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -10,4 +10,4 @@ variants:
   planner: {learner: planner, env: {pheromone: false}}
 grid:
   variant: [pcdqn, d3qn_per, planner]
-  seed: [0, 1, 2]
+  seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

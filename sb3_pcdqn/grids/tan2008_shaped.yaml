@@ -1,0 +1,25 @@
+# Tan et al.'s task (grids/tan2008.yaml) under the shaped reward (reward: shaped, the elapsed time
+# observed), each learner with the values its fair-tuning study found on the paper's task
+# (reports/tune/pcdqn/best.yaml, reports/tune/d3qn_per/best.yaml, rounded to 3 significant digits;
+# carried over, not tuned again for this task). planner is the ceiling: a baseline that sees the whole
+# field (not a learner). Ten seeds.
+name: tan2008_shaped
+env: {n_agents: 4, size: 16, n_mines: 10, actions: turn5, reward: shaped, observe_time: true, lambda_: 1.34}
+algo: {learning_rate: 1.09e-4, target_update_interval: 417, exploration_fraction: 0.0572,
+       exploration_final_eps: 0.0317, batch_size: 32, train_freq: 2, n_steps: 1, gamma: 0.987}
+train: {trials: 2000, interval: 100, n_worlds: 1}
+variants:
+  pcdqn:
+    env: {lambda_: 1.47, beta: 0.475, evaporation: 0.959, diffusion: 0.225, c: 0.731}
+    algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
+           exploration_final_eps: 0.00565, batch_size: 64, gamma: 0.995}
+  # pcdqn's tuned values with the medium off: what the medium adds to them
+  pcdqn_off:
+    env: {pheromone: false, lambda_: 1.47, beta: 0.475, evaporation: 0.959, diffusion: 0.225, c: 0.731}
+    algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
+           exploration_final_eps: 0.00565, batch_size: 64, gamma: 0.995}
+  d3qn_per: {env: {pheromone: false}}
+  planner: {learner: planner, env: {pheromone: false}}
+grid:
+  variant: [pcdqn, pcdqn_off, d3qn_per, planner]
+  seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
