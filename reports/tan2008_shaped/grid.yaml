@@ -1,0 +1,64 @@
+name: tan2008_shaped
+env:
+  n_agents: 4
+  size: 16
+  n_mines: 10
+  actions: turn5
+  reward: shaped
+  observe_time: true
+  lambda_: 1.34
+algo:
+  learning_rate: 0.000109
+  target_update_interval: 417
+  exploration_fraction: 0.0572
+  exploration_final_eps: 0.0317
+  batch_size: 32
+  train_freq: 2
+  n_steps: 1
+  gamma: 0.987
+train:
+  trials: 2000
+  interval: 100
+  n_worlds: 1
+variants:
+  pcdqn:
+    learner: pcdqn
+    env:
+      lambda_: 1.47
+      beta: 0.475
+      evaporation: 0.959
+      diffusion: 0.225
+      c: 0.731
+    algo:
+      learning_rate: 0.000135
+      target_update_interval: 2083
+      exploration_fraction: 0.0666
+      exploration_final_eps: 0.00565
+      batch_size: 64
+      gamma: 0.995
+  d3qn_per:
+    learner: pcdqn
+    env:
+      pheromone: false
+    algo: {}
+  planner:
+    learner: planner
+    env:
+      pheromone: false
+    algo: {}
+grid:
+  variant:
+  - pcdqn
+  - d3qn_per
+  - planner
+  seed:
+  - 0
+  - 1
+  - 2
+  - 3
+  - 4
+  - 5
+  - 6
+  - 7
+  - 8
+  - 9
