@@ -19,11 +19,24 @@ variants:
     env:
       pheromone: false
     algo: {}
+  planner:
+    learner: planner
+    env:
+      pheromone: false
+    algo: {}
 grid:
   variant:
   - pcdqn
   - d3qn_per
+  - planner
   seed:
   - 0
   - 1
   - 2
+  - 3
+  - 4
+  - 5
+  - 6
+  - 7
+  - 8
+  - 9
