@@ -60,6 +60,11 @@ variants:
     env:
       pheromone: false
     algo: {}
+  planner:
+    learner: planner
+    env:
+      pheromone: false
+    algo: {}
 grid:
   variant:
   - dqn
@@ -70,6 +75,7 @@ grid:
   - pcdqn
   - sb3_dqn
   - qrdqn
+  - planner
   seed:
   - 0
   - 1
