@@ -72,6 +72,22 @@ variants:
       exploration_final_eps: 0.00565
       batch_size: 64
       gamma: 0.995
+  pcdqn_off:
+    learner: pcdqn
+    env:
+      pheromone: false
+      lambda_: 1.47
+      beta: 0.475
+      evaporation: 0.959
+      diffusion: 0.225
+      c: 0.731
+    algo:
+      learning_rate: 0.000135
+      target_update_interval: 2083
+      exploration_fraction: 0.0666
+      exploration_final_eps: 0.00565
+      batch_size: 64
+      gamma: 0.995
   sb3_dqn:
     learner: sb3_dqn
     env:
@@ -95,6 +111,7 @@ grid:
   - per
   - d3qn_per
   - pcdqn
+  - pcdqn_off
   - sb3_dqn
   - qrdqn
   - planner
