@@ -42,6 +42,7 @@ from sb3_pcdqn.envs.config import (
     DEPOSIT_MODES,
     ID_ENCODINGS,
     REWARDS,
+    TARGET_VISIBILITY,
     MinefieldConfig,
 )
 from sb3_pcdqn.errors import ConfigError
@@ -64,7 +65,8 @@ TUNE: dict[str, Any] = {  # a tiny tune file (the shape of tests/test_tune.py's)
 }
 MAX_MESSAGE = 500  # characters: a message names a field and a range, it never dumps a value
 CHOICE_KNOBS = {"actions": ACTION_SETS, "id_encoding": ID_ENCODINGS, "deposit": DEPOSIT_MODES,
-                "attractor_rule": ATTRACTOR_RULES, "attractor_reward": ATTRACTOR_REWARDS, "reward": REWARDS}
+                "attractor_rule": ATTRACTOR_RULES, "attractor_reward": ATTRACTOR_REWARDS, "reward": REWARDS,
+                "target_visibility": TARGET_VISIBILITY}
 # knobs whose limits depend on another's: an error about one may name the other
 RELATED_KNOBS = {"size": {"n_agents", "n_targets", "n_mines", "min_start_distance"},
                  "n_agents": {"n_targets", "n_mines", "min_start_distance"},
@@ -490,6 +492,7 @@ def _small_worlds(draw: st.DrawFn) -> tuple[dict[str, Any], int, int | None]:
         "eps_max": eps_max, "eps_0": draw(st.floats(1e-3, eps_max)), "c": draw(st.floats(0.01, 2)),
         "potential_gamma": draw(st.floats(0, 1)), "reward": draw(st.sampled_from(REWARDS)),
         "timeout_penalty": draw(st.floats(0, 1)), "observe_time": draw(st.booleans()),
+        "target_visibility": draw(st.sampled_from(TARGET_VISIBILITY)), "target_radius": draw(st.integers(0, 9)),
     }
     return knobs, draw(st.integers(1, 3)), draw(st.one_of(st.none(), st.integers(0, 2**63 - 1)))
 

@@ -14,6 +14,7 @@ reports/tune --trials 60 --jobs 2``, 2 seeds x 800 training trials), rounded to 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import reprlib
 from dataclasses import dataclass
@@ -38,6 +39,10 @@ DEPOSIT_MODES = ("arrival", "trail")
 ATTRACTOR_RULES = ("argmax", "proportional")
 ATTRACTOR_REWARDS = ("paper", "potential")
 REWARDS = ("paper", "shaped")
+TARGET_VISIBILITY = ("always", "radius", "never")
+#: the paper's symbols for knobs whose names differ, suggested when a symbol is given as a knob
+PAPER_SYMBOLS = {"rho": ("evaporation",), "kappa": ("diffusion",), "lambda": ("lambda_",), "epsilon": ("eps_0",),
+                 "mines": ("n_mines",), "agents": ("n_agents",), "targets": ("n_targets",)}
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,11 @@ class MinefieldConfig:
         can cost (docs/environment.md, "The shaped reward"); ``attractor_reward`` is not read.
     :param timeout_penalty: under ``reward="shaped"``, the reward of a time-out is ``-timeout_penalty``,
         in [0, 1] (a mine or a collision is -1); not read under ``reward="paper"``.
+    :param target_visibility: when an agent observes the offset to its own target (observation columns 16-17):
+        ``"always"`` (the paper's task), ``"radius"`` (only within Euclidean distance ``target_radius`` of it) or
+        ``"never"``; when not observed, both columns are 0 (docs/environment.md, Observation).
+    :param target_radius: under ``target_visibility="radius"``, the largest distance, in cells, at which the
+        target is observed; an integer 0 .. 256 (not read otherwise).
     :param observe_time: add one observation column, the steps of the trial so far / ``max_steps``
         (the last column; docs/environment.md, Observation). With a time-out that ends the trial, as
         under ``reward="shaped"``, it is what lets an agent tell how close the time limit is.
@@ -122,15 +132,22 @@ class MinefieldConfig:
     reward: str = "paper"
     timeout_penalty: float = 1.0
     observe_time: bool = False
+    target_visibility: str = "always"
+    target_radius: int = 5
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> MinefieldConfig:
-        """Build and validate a config; unknown knobs are a ``ValueError`` listing the known ones."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(kwargs) - known)
+        """Build and validate a config; unknown knobs are a ``ValueError`` naming them, with the known knobs
+        whose names are close (``difflib``) and where the whole list is."""
+        known = sorted(f.name for f in dataclasses.fields(cls))
+        unknown = sorted(set(kwargs) - set(known))
         if unknown:
-            raise ValueError(f"unknown minefield knob(s) {', '.join(map(short_repr, unknown))}; "
-                             f"known knobs: {', '.join(sorted(known))}")
+            close = sorted({match for name in unknown if isinstance(name, str)
+                            for match in (*difflib.get_close_matches(name[:100], known, n=3),
+                                          *PAPER_SYMBOLS.get(name, ()))})
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise ValueError(f"unknown minefield knob(s) {', '.join(map(short_repr, unknown))}{hint} "
+                             f"(the {len(known)} knobs: MinefieldConfig's fields, docs/environment.md, Knobs)")
         config = cls(**kwargs)
         config.validate()
         return config
@@ -208,6 +225,8 @@ class MinefieldConfig:
         _real_in("timeout_penalty", self.timeout_penalty, 0.0, 1.0, "[0, 1]")
         if not isinstance(self.observe_time, bool):
             raise ValueError(f"observe_time must be true or false, got {short_repr(self.observe_time)}")
+        _choice("target_visibility", self.target_visibility, TARGET_VISIBILITY)
+        _int_in("target_radius", self.target_radius, 0, MAX_SENSE_RANGE, f"[0, {MAX_SENSE_RANGE}]")
         if self.reward == "shaped":
             self._check_shaped_bounds()
 

@@ -175,8 +175,14 @@ class MinefieldSim:
         cols = np.empty((c.obs_dim, n_w, self.n_agents), dtype=np.float32)  # feature-major, transposed once
         cols[OBS_SONAR] = sonar
         scale = 1.0 / (c.size - 1)
-        cols[16] = (core.own_target_x[sel] - x) * scale
-        cols[17] = (core.own_target_y[sel] - y) * scale
+        dx, dy = core.own_target_x[sel] - x, core.own_target_y[sel] - y
+        if c.target_visibility == "always":
+            cols[16], cols[17] = dx * scale, dy * scale
+        elif c.target_visibility == "radius":
+            seen = dx * dx + dy * dy <= c.target_radius * c.target_radius
+            cols[16], cols[17] = np.where(seen, dx * scale, 0.0), np.where(seen, dy * scale, 0.0)
+        else:
+            cols[16:18] = 0.0
         has = self.att_has[sel]
         if self.field is not None and has.any():
             inv_r = 1.0 / c.sense_range
