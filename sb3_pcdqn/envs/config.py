@@ -40,9 +40,8 @@ ATTRACTOR_RULES = ("argmax", "proportional")
 ATTRACTOR_REWARDS = ("paper", "potential")
 REWARDS = ("paper", "shaped")
 TARGET_VISIBILITY = ("always", "radius", "never")
-#: the paper's symbols for knobs whose names differ, suggested when a symbol is given as a knob
-PAPER_SYMBOLS = {"rho": ("evaporation",), "kappa": ("diffusion",), "lambda": ("lambda_",), "epsilon": ("eps_0",),
-                 "mines": ("n_mines",), "agents": ("n_agents",), "targets": ("n_targets",)}
+#: the paper's symbols for the knobs named otherwise (an unknown-knob error suggests the knob; tune files take them)
+PAPER_SYMBOLS = {"rho": "evaporation", "kappa": "diffusion", "lambda": "lambda_"}
 
 
 @dataclass(frozen=True)
@@ -143,8 +142,7 @@ class MinefieldConfig:
         unknown = sorted(set(kwargs) - set(known))
         if unknown:
             close = sorted({match for name in unknown if isinstance(name, str)
-                            for match in (*difflib.get_close_matches(name[:100], known, n=3),
-                                          *PAPER_SYMBOLS.get(name, ()))})
+                            for match in difflib.get_close_matches(PAPER_SYMBOLS.get(name, name[:100]), known, n=3)})
             hint = f"; did you mean {', '.join(close)}?" if close else ""
             raise ValueError(f"unknown minefield knob(s) {', '.join(map(short_repr, unknown))}{hint} "
                              f"(the {len(known)} knobs: MinefieldConfig's fields, docs/environment.md, Knobs)")

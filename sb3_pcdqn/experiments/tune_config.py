@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
+from sb3_pcdqn.envs.config import PAPER_SYMBOLS, MinefieldConfig, short_repr
 from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.config import MAX_SEED, GridConfig, RunConfig, check_placement, knob_of
 from sb3_pcdqn.experiments.grid_file import merge_fragments, parse_grid
@@ -37,8 +37,7 @@ from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
 if TYPE_CHECKING:
     import optuna
 
-ALIASES = {"sigma": "env.sigma", "lambda": "env.lambda_", "beta": "env.beta", "rho": "env.evaporation",
-           "c": "env.c"}
+ALIASES = {name: f"env.{PAPER_SYMBOLS.get(name, name)}" for name in ("sigma", "lambda", "beta", "rho", "c")}
 DEFAULT_SEARCH: dict[str, dict[str, Any]] = {
     "env.sigma": {"low": 0.0, "high": 1.0},
     "env.lambda_": {"low": 0.0, "high": 1.0},
