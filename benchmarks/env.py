@@ -8,7 +8,9 @@ pre-generated with a fixed numpy seed (not timed) and cycled.
 Cases (same 16x16 task, 4 agents, 15 mines):
 
 - ours: ``make_minefield_vec_env`` with K = 1, 16, 64, 256 worlds (pheromone on, arrival deposit),
-  and at K = 256 also pheromone off and trail deposit;
+  and at K = 256 also pheromone off, trail deposit, and the medium options of docs/environment.md
+  (path deposit, a patch of radius 1, a patch of radius 2 with the presence channel, a target seen
+  only within 5 cells), each alone on the default task;
 - supersuit: ``MinefieldParallelEnv`` -> ``black_death_v3`` -> ``pettingzoo_env_to_vec_env_v1`` ->
   ``concat_vec_envs_v1(num_vec_envs=SUPERSUIT_COPIES, num_cpus=0, base_class="stable_baselines3")``.
 """
@@ -43,6 +45,7 @@ class Case:
     worlds: int  # K worlds (ours) or copies of the one-world env (supersuit)
     pheromone: bool = True
     deposit: str = "arrival"
+    options: tuple[tuple[str, Any], ...] = ()  # further knobs, as (name, value) pairs
 
     def make(self) -> VecEnv:
         """Build and reset the VecEnv of this case (seed 0; world / copy i keyed apart)."""
@@ -50,7 +53,7 @@ class Case:
 
         import sb3_pcdqn
 
-        knobs = {**TASK, "pheromone": self.pheromone, "deposit": self.deposit}
+        knobs = {**TASK, "pheromone": self.pheromone, "deposit": self.deposit, **dict(self.options)}
         if self.path == "ours":
             env = sb3_pcdqn.make_minefield_vec_env(n_worlds=self.worlds, seed=0, **knobs)
             env.reset()
@@ -111,6 +114,10 @@ CASES = (
     HEADLINE,
     Case("ours", 256, pheromone=False),
     Case("ours", 256, deposit="trail"),
+    Case("ours", 256, deposit="path"),
+    Case("ours", 256, options=(("patch_radius", 1),)),
+    Case("ours", 256, options=(("patch_radius", 2), ("presence", True))),
+    Case("ours", 256, options=(("target_visibility", "radius"), ("target_radius", 5))),
     SUPERSUIT,
 )
 
@@ -129,6 +136,7 @@ def bench_case(case: Case, seconds: float, repeats: int) -> dict[str, Any]:
         "slots": env.num_envs,
         "pheromone": case.pheromone,
         "deposit": case.deposit if case.pheromone else None,
+        "options": " ".join(f"{k}={v}" for k, v in case.options) or None,
         "agent_steps_per_s": rate,
         "active_agent_steps_per_s": None if share is None else rate * share,
         "active_share": share,
@@ -182,6 +190,7 @@ def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[st
                 "slots",
                 "pheromone",
                 "deposit",
+                "options",
                 "agent_steps_per_s",
                 "active_agent_steps_per_s",
                 "active_share",

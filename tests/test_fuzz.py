@@ -72,6 +72,8 @@ RELATED_KNOBS = {"size": {"n_agents", "n_targets", "n_mines", "min_start_distanc
                  "n_agents": {"n_targets", "n_mines", "min_start_distance"},
                  "n_targets": {"n_agents", "n_mines", "min_start_distance"},
                  "n_mines": {"n_agents", "n_targets"}, "min_start_distance": set(),
+                 "presence": {"patch_radius"}, "patch_radius": {"sense_range", "presence"},
+                 "sense_range": {"patch_radius"},
                  "eps_min": {"eps_max", "eps_0"}, "eps_max": {"eps_0"}, "eps_0": set()}
 # sections an error may blame when another section changed (a grid axis or variant overrides the file's
 # env, a tune file's search is checked against its env and train, objective_trials against train.trials)
@@ -493,6 +495,8 @@ def _small_worlds(draw: st.DrawFn) -> tuple[dict[str, Any], int, int | None]:
         "potential_gamma": draw(st.floats(0, 1)), "reward": draw(st.sampled_from(REWARDS)),
         "timeout_penalty": draw(st.floats(0, 1)), "observe_time": draw(st.booleans()),
         "target_visibility": draw(st.sampled_from(TARGET_VISIBILITY)), "target_radius": draw(st.integers(0, 9)),
+        "presence": draw(st.booleans()), "presence_evaporation": draw(st.floats(1e-3, 1)),
+        "patch_radius": draw(st.integers(0, 3)),
     }
     return knobs, draw(st.integers(1, 3)), draw(st.one_of(st.none(), st.integers(0, 2**63 - 1)))
 

@@ -29,13 +29,14 @@ MAX_SIZE = 256
 MAX_AGENTS = 1024
 MAX_SENSE_RANGE = 256
 MAX_WORLD_CELLS = 1 << 26  # cells of all worlds' padded grids together (n_worlds x (size + 2 sense_range)^2)
+MAX_PATH_CELLS = 1 << 25  # deposit="path" keeps every agent's path: n_worlds x n_agents x (max_steps + 1) cells
 # the longest trial: an agent crosses the largest field (256 x 256) in at most 255 moves (Chebyshev
 # distance; turn5 takes a few more to turn), and the shipped grids give 2 x size (grids/scale.yaml: 120
 # steps on 64 x 64, so 512 on 256 x 256); 10000 leaves room for 20 times that, and keeps the time of one
 # trial, and of every evaluation of a saved config (sb3_pcdqn/experiments/evaluate.py), bounded
 MAX_STEPS = 10_000
 ID_ENCODINGS = ("onehot", "scalar")
-DEPOSIT_MODES = ("arrival", "trail")
+DEPOSIT_MODES = ("arrival", "trail", "path")
 ATTRACTOR_RULES = ("argmax", "proportional")
 ATTRACTOR_REWARDS = ("paper", "potential")
 REWARDS = ("paper", "shaped")
@@ -65,7 +66,9 @@ class MinefieldConfig:
         potential, any value >= 0 that passes the shaped bounds.
     :param beta: weight of r_attractor (eq. 14), in [0, 1].
     :param pheromone: whether the view holds the pheromone medium (False is the ablation).
-    :param deposit: ``"arrival"`` (targets of arriving agents) or ``"trail"`` (cells of agents on the field).
+    :param deposit: ``"arrival"`` (targets of arriving agents), ``"trail"`` (cells of agents on the field) or
+        ``"path"`` (on arrival, every cell of the path the agent walked in the trial, its start and target
+        included: the return trail; docs/environment.md, Pheromone medium).
     :param evaporation: rho, the evaporation rate of eq. 9, in (0, 1].
     :param diffusion: kappa, the share each of the 4 neighbours passes on (the paper's Delta_diffuse).
     :param eps_0: pheromone deposited per node of D(t) (eq. 10).
@@ -94,6 +97,13 @@ class MinefieldConfig:
         ``"never"``; when not observed, both columns are 0 (docs/environment.md, Observation).
     :param target_radius: under ``target_visibility="radius"``, the largest distance, in cells, at which the
         target is observed; an integer 0 .. 256 (not read otherwise).
+    :param presence: a second channel of the medium, the presence mark: every agent on the field marks its
+        cell each step (level 1), and the mark fades by ``presence_evaporation`` a step, without diffusion;
+        it is observed only through the patch, so it needs ``patch_radius >= 1`` (off with ``pheromone=False``).
+    :param presence_evaporation: the evaporation rate of the presence channel, in (0, 1].
+    :param patch_radius: 0, or the radius r of the egocentric patch: (2r + 1)^2 observation columns of the
+        target-mark levels / eps_max around the agent, and as many of the presence channel with ``presence``;
+        an integer 0 .. sense_range (docs/environment.md, Observation).
     :param observe_time: add one observation column, the steps of the trial so far / ``max_steps``
         (the last column; docs/environment.md, Observation). With a time-out that ends the trial, as
         under ``reward="shaped"``, it is what lets an agent tell how close the time limit is.
@@ -133,6 +143,9 @@ class MinefieldConfig:
     observe_time: bool = False
     target_visibility: str = "always"
     target_radius: int = 5
+    presence: bool = False
+    presence_evaporation: float = 0.5
+    patch_radius: int = 0
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> MinefieldConfig:
@@ -142,7 +155,8 @@ class MinefieldConfig:
         unknown = sorted(set(kwargs) - set(known))
         if unknown:
             close = sorted({match for name in unknown if isinstance(name, str)
-                            for match in difflib.get_close_matches(PAPER_SYMBOLS.get(name, name[:100]), known, n=3)})
+                            for match in ([PAPER_SYMBOLS[name]] if name in PAPER_SYMBOLS
+                                          else difflib.get_close_matches(name[:100], known, n=3))})
             hint = f"; did you mean {', '.join(close)}?" if close else ""
             raise ValueError(f"unknown minefield knob(s) {', '.join(map(short_repr, unknown))}{hint} "
                              f"(the {len(known)} knobs: MinefieldConfig's fields, docs/environment.md, Knobs)")
@@ -171,7 +185,22 @@ class MinefieldConfig:
     @property
     def obs_dim(self) -> int:
         """Length of the observation vector (see ``sb3_pcdqn.envs.sim`` for the layout table)."""
-        return 30 + (self.n_agents if self.id_encoding == "onehot" else 1) + (1 if self.observe_time else 0)
+        return 30 + self.id_dim + self.patch_dim + (1 if self.observe_time else 0)
+
+    @property
+    def id_dim(self) -> int:
+        """Observation columns of the agent id."""
+        return self.n_agents if self.id_encoding == "onehot" else 1
+
+    @property
+    def patch_cells(self) -> int:
+        """Cells of the egocentric patch, (2 patch_radius + 1)^2, or 0 without one."""
+        return (2 * self.patch_radius + 1) ** 2 if self.patch_radius else 0
+
+    @property
+    def patch_dim(self) -> int:
+        """Observation columns of the patch: one channel, or two with ``presence``."""
+        return self.patch_cells * (2 if self.presence else 1)
 
     # ---------------------------------------------------------------- validation
     def validate(self) -> None:
@@ -225,6 +254,13 @@ class MinefieldConfig:
             raise ValueError(f"observe_time must be true or false, got {short_repr(self.observe_time)}")
         _choice("target_visibility", self.target_visibility, TARGET_VISIBILITY)
         _int_in("target_radius", self.target_radius, 0, MAX_SENSE_RANGE, f"[0, {MAX_SENSE_RANGE}]")
+        if not isinstance(self.presence, bool):
+            raise ValueError(f"presence must be true or false, got {short_repr(self.presence)}")
+        _real_in("presence_evaporation", self.presence_evaporation, 0.0, 1.0, "(0, 1]", open_low=True)
+        _int_in("patch_radius", self.patch_radius, 0, self.sense_range, "0..sense_range")
+        if self.presence and self.patch_radius == 0:
+            raise ValueError("presence needs patch_radius >= 1: the presence channel is observed only through "
+                             "the patch (set patch_radius, or presence: false)")
         if self.reward == "shaped":
             self._check_shaped_bounds()
 
@@ -264,6 +300,11 @@ def check_n_worlds(n_worlds: Any, config: MinefieldConfig) -> int:
         raise ValueError(f"n_worlds must be at most {MAX_WORLD_CELLS // (side * side)} for a {config.size}x"
                          f"{config.size} field with sense_range {config.sense_range} (at most {MAX_WORLD_CELLS} "
                          f"padded cells in all worlds), got {short_repr(n_worlds)}")
+    walked = config.n_agents * (config.max_steps + 1)
+    if config.deposit == "path" and int(n_worlds) * walked > MAX_PATH_CELLS:
+        raise ValueError(f"n_worlds must be at most {MAX_PATH_CELLS // walked} with deposit='path', {config.n_agents} "
+                         f"agents and max_steps {config.max_steps} (the paths of all agents, at most {MAX_PATH_CELLS} "
+                         f"cells), got {short_repr(n_worlds)}")
     return int(n_worlds)
 
 

@@ -161,6 +161,22 @@ class PheromoneField:
         nb *= 1.0 - self.rho
         np.clip(nb, self.eps_min, self.eps_max, out=eps)
 
+    # ------------------------------------------------------------------ reading
+    def patch(self, x: np.ndarray, y: np.ndarray, radius: int, worlds: np.ndarray | None = None) -> np.ndarray:
+        """Levels on the (2 radius + 1)^2 nodes around every agent at (x, y), shaped (K', N, cells).
+
+        Node (x + dx, y + dy) is at index (dy + radius) * (2 radius + 1) + (dx + radius); nodes off the field
+        read eps_min. ``x``, ``y`` are (K', N) for the given worlds (all when None); radius <= sense_range.
+        """
+        if not 0 <= radius <= self.sense_range:
+            raise ValueError(f"radius must be an integer in [0, sense_range={self.sense_range}], got {radius!r}")
+        R, P = self.sense_range, self.P
+        base = self._world_base if worlds is None else self._world_base[np.asarray(worlds)]
+        side = np.arange(-radius, radius + 1, dtype=np.int64)
+        offsets = (side[:, None] * P + side[None, :]).reshape(-1)
+        cells = base[:, None] + (np.asarray(y, dtype=np.int64) + R) * P + (np.asarray(x, dtype=np.int64) + R)
+        return self._pad_flat[cells[..., None] + offsets]
+
     # ------------------------------------------------------------------ attractors
     def select_attractors(self, x: np.ndarray, y: np.ndarray, mask: np.ndarray | None = None,
                           uniforms: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -14,6 +14,9 @@ columns    content
 22-29      last move direction, one-hot (all 0 before the first move)
 30-        agent id: one-hot over n_agents (``id_encoding="onehot"``), or one column
            id / (n_agents - 1) (``"scalar"``, 0 for a single agent)
+then       with ``patch_radius`` r >= 1 only: the (2r + 1)^2 target-mark levels / eps_max around the
+           agent, node (x + dx, y + dy) at (dy + r)(2r + 1) + (dx + r); then, with ``presence``, the
+           presence channel's levels in the same order (all 0 with pheromone off)
 last       with ``observe_time`` only: the steps of the trial so far / max_steps (0 on a trial's
            first observation)
 =========  =====================================================================================
@@ -21,8 +24,11 @@ last       with ``observe_time`` only: the steps of the trial so far / max_steps
 One step (:meth:`MinefieldSim.step`): the world moves and resolves outcomes (:mod:`.core`);
 r_attractor = beta / max(1, distance from the new cell to the attractor the agent held when it
 moved) is added for agents in the shaped branch of eq. 11; the step's deposits are made (``arrival``:
-the target nodes of agents that arrived; ``trail``: the cells of agents still on the field); the field
-evaporates and diffuses; attractors for the next observation are selected.
+the target nodes of agents that arrived; ``trail``: the cells of agents still on the field; ``path``:
+every cell of the path walked in the trial by each agent that arrived, start and target included); the
+field evaporates and diffuses; attractors for the next observation are selected. With ``presence``, the
+presence channel (a second field: level 1 on every cell with an agent still on the field, fading by
+``presence_evaporation`` a step, no diffusion) is marked and steps likewise.
 
 With ``attractor_reward="potential"`` the attractor term is instead the potential-based shaping
 F = potential_gamma * Phi(s') - Phi(s) (Ng, Harada and Russell, 1999), Phi = beta / max(1, distance
@@ -72,12 +78,21 @@ class MinefieldSim:
         K, N = self.core.n_worlds, config.n_agents
         self.n_worlds, self.n_agents = K, N
         self.field: PheromoneField | None = None
+        self.presence: PheromoneField | None = None
+        self._path: np.ndarray | None = None
         if config.pheromone:
             self.field = PheromoneField(
                 K, config.size, rho=config.evaporation, kappa=config.diffusion, eps_0=config.eps_0,
                 eps_min=config.eps_min, eps_max=config.eps_max, sense_range=config.sense_range,
                 a=config.gauss_a, b=config.gauss_b, c=config.c, rule=config.attractor_rule,
             )
+            if config.presence:
+                self.presence = PheromoneField(K, config.size, rho=config.presence_evaporation, kappa=0.0,
+                                               eps_0=1.0, eps_min=0.0, eps_max=1.0, sense_range=config.sense_range)
+            if config.deposit == "path":  # flat cell y * size + x of every agent after each step of the trial
+                self._path = np.zeros((K, N, config.max_steps + 1), dtype=np.int32)
+        self._patch_start = OBS_ID_START + config.id_dim
+        self._obs_dim = config.obs_dim
         # the attractor each agent holds (selected for its current observation)
         self.att_x = np.zeros((K, N), dtype=np.int64)
         self.att_y = np.zeros((K, N), dtype=np.int64)
@@ -103,6 +118,7 @@ class MinefieldSim:
         self._attractor_keys = _rng.hash_keys(self.core.world_seeds, self.core.world_index, _rng.STREAM_ATTRACTOR)
         if self.field is not None:
             self.field.reset()
+        self._start_medium(np.arange(self.n_worlds))
         self.att_has[:] = False
         return self.observe()
 
@@ -111,8 +127,29 @@ class MinefieldSim:
         self.core.next_trial(worlds)
         if self.field is not None:
             self.field.reset(worlds)
+        self._start_medium(worlds)
         self.att_has[worlds] = False
         return self.observe(worlds)
+
+    def set_layout(self, world: int, mines: list[tuple[int, int]], starts: list[tuple[int, int]],
+                   targets: list[tuple[int, int]]) -> np.ndarray:
+        """Put a hand-drawn layout into one world (:meth:`MinefieldCore.set_layout`) and restart its trial with
+        an empty medium; returns the world's observations (1, N, D)."""
+        self.core.set_layout(world, mines, starts, targets)
+        worlds = np.array([world])
+        if self.field is not None:
+            self.field.reset(worlds)
+        self._start_medium(worlds)
+        self.att_has[worlds] = False
+        return self.observe(worlds)
+
+    def _start_medium(self, worlds: np.ndarray) -> None:
+        """Clear the presence channel and start the paths of ``worlds``' new trials at the agents' starts."""
+        if self.presence is not None:
+            self.presence.reset(worlds)
+        if self._path is not None:
+            core = self.core
+            self._path[worlds, :, 0] = core.y[worlds] * core.S + core.x[worlds]
 
     # ------------------------------------------------------------------ stepping
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, StepResult]:
@@ -138,10 +175,16 @@ class MinefieldSim:
             if c.deposit == "arrival":
                 w, k = np.nonzero(res.outcome == ARRIVED)
                 self.field.deposit(w, core.own_target_x[w, k], core.own_target_y[w, k])
-            else:
+            elif c.deposit == "trail":
                 w, k = np.nonzero(res.otherwise)
                 self.field.deposit(w, core.x[w, k], core.y[w, k])
+            else:
+                self._deposit_paths(res)
             self.field.step()
+            if self.presence is not None:
+                w, k = np.nonzero(res.otherwise)
+                self.presence.deposit(w, core.x[w, k], core.y[w, k])
+                self.presence.step()
             self._select(res.otherwise)
             if potential:
                 # Phi(s') = 0 off the field; a terminal time-out has left it, a truncated one has not
@@ -151,6 +194,20 @@ class MinefieldSim:
                 shaping = np.where(res.was_active, c.potential_gamma * after - before, 0.0)
                 reward = (reward + shaping).astype(np.float32)
         return self.observe(sonar=res.sonar), reward, res
+
+    def _deposit_paths(self, res: StepResult) -> None:
+        """``deposit="path"``: record every agent's new cell, then put the whole path walked in this trial
+        (start to target) of each agent that arrived into D(t)."""
+        assert self.field is not None and self._path is not None
+        core, S = self.core, self.core.S
+        t = np.minimum(core.t, self.config.max_steps)  # a finished world stepped again stays in bounds
+        self._path[np.arange(self.n_worlds), :, t] = core.y * S + core.x
+        w, k = np.nonzero(res.outcome == ARRIVED)
+        if w.size:
+            walked = np.arange(self._path.shape[2])[None, :] <= t[w][:, None]
+            row, step = np.nonzero(walked)
+            cells = self._path[w[row], k[row], step]
+            self.field.deposit(w[row], cells % S, cells // S)
 
     def _select(self, who: np.ndarray) -> None:
         assert self.field is not None
@@ -172,7 +229,7 @@ class MinefieldSim:
             sonar = core.sonar(None if worlds is None else np.asarray(worlds))
         x, y = core.x[sel], core.y[sel]
         n_w = x.shape[0]
-        cols = np.empty((c.obs_dim, n_w, self.n_agents), dtype=np.float32)  # feature-major, transposed once
+        cols = np.empty((self._obs_dim, n_w, self.n_agents), dtype=np.float32)  # feature-major, transposed once
         cols[OBS_SONAR] = sonar
         scale = 1.0 / (c.size - 1)
         dx, dy = core.own_target_x[sel] - x, core.own_target_y[sel] - y
@@ -194,6 +251,18 @@ class MinefieldSim:
             cols[OBS_ATTRACTOR] = 0.0
         cols[OBS_LAST_MOVE] = core.last_dir[sel][None] == self._dirs
         cols[OBS_ID_START : OBS_ID_START + len(self._id_cols)] = self._id_cols
+        if c.patch_radius:
+            self._observe_patch(cols, x, y, None if worlds is None else np.asarray(worlds))
         if c.observe_time:
             cols[-1] = (core.t[sel] / c.max_steps)[:, None]
         return cols.transpose(1, 2, 0).copy()
+
+    def _observe_patch(self, cols: np.ndarray, x: np.ndarray, y: np.ndarray, worlds: np.ndarray | None) -> None:
+        """Fill the patch columns of ``cols`` (feature-major): target-mark levels / eps_max, then presence."""
+        c, start, n = self.config, self._patch_start, self.config.patch_cells
+        if self.field is None:
+            cols[start : start + c.patch_dim] = 0.0
+            return
+        cols[start : start + n] = np.moveaxis(self.field.patch(x, y, c.patch_radius, worlds), -1, 0) / c.eps_max
+        if self.presence is not None:
+            cols[start + n : start + 2 * n] = np.moveaxis(self.presence.patch(x, y, c.patch_radius, worlds), -1, 0)
