@@ -111,10 +111,12 @@ def build_parser() -> argparse.ArgumentParser:
     report = verbs.add_parser("report", help="intervals.csv, summary.csv and plots from a grid folder")
     report.add_argument("folder", help="a grid output folder")
 
-    compare = verbs.add_parser("compare", help="final success, its difference to a reference cell, stability")
+    compare = verbs.add_parser("compare", help="final success or another rate against a reference cell, stability")
     compare.add_argument("cells", nargs="+", metavar="DIR[:VARIANT]",
                          help="cells of grid report folders; the first is the reference")
     compare.add_argument("--out", help="also write the table to this CSV file")
+    compare.add_argument("--metric", choices=("success", "collision", "hit_mine", "timeout"), default="success",
+                         help="the rate to compare (default: success)")
 
     evaluate = verbs.add_parser("evaluate", help="greedy trials of a saved model zip; prints the four rates")
     evaluate.add_argument("zip", help="a model.zip written by train or grid")
@@ -298,10 +300,10 @@ def _compare(args: argparse.Namespace) -> int:
     from sb3_pcdqn.experiments.compare import compare, load_cell, markdown
     from sb3_pcdqn.experiments.files import write_atomic
 
-    table = compare([(name, load_cell(name)) for name in args.cells])
+    table = compare([(name, load_cell(name)) for name in args.cells], args.metric)
     if args.out:
         write_atomic(Path(args.out), table.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
-    print(markdown(table), end="")
+    print(markdown(table, args.metric), end="")
     return 0
 
 

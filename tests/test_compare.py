@@ -108,3 +108,28 @@ def test_cli_prints_the_table_and_writes_the_csv(tmp_path: Path) -> None:
     assert bad.returncode == 2
     assert bad.stderr.strip().splitlines() == [f"sb3-pcdqn compare: error: {folder}:nope: no variant 'nope' in "
                                                f"{folder / 'intervals.csv'}"]
+
+
+def test_metric_compares_another_rate_under_its_own_names(tmp_path: Path) -> None:
+    folder = _write_intervals(tmp_path / "g", CURVES)  # hit_mine = 1 - success in every interval
+    cells = [(f"{folder}:ref", load_cell(f"{folder}:ref")), (f"{folder}:x", load_cell(f"{folder}:x"))]
+    table = compare(cells, metric="hit_mine")
+    assert "final_hit_mine_mean" in table.columns and "late_hit_mine" in table.columns
+    assert "final_success_mean" not in table.columns
+    ref, x = table.to_dict("records")
+    # finals: ref 1 - [1.0, 0.8] = [0.0, 0.2], x 1 - [0.9, 0.7] = [0.1, 0.3]
+    assert (ref["final_hit_mine_mean"], x["final_hit_mine_mean"]) == pytest.approx((0.1, 0.2))
+    assert x["diff_mean"] == pytest.approx(0.1)
+    assert (x["diff_mean_ci_low"], x["diff_mean_ci_high"]) == pytest.approx((-0.1, 0.3))  # the mirror of -0.3..0.1
+    # last half: ref [0.2, 0.0] and [0.4, 0.2] -> 0.2; the mean curve 0.9, 0.55, 0.3, 0.1 peaks first
+    assert ref["late_hit_mine"] == pytest.approx(0.2)
+    assert (ref["peak_hit_mine"], ref["peak_trial"]) == (pytest.approx(0.9), 100)
+    text = markdown(table, "hit_mine").splitlines()
+    assert text[0].startswith("| cell | seeds | final hit mine, mean [95% t CI] |")
+    assert text[3].split(" | ")[2:4] == ["20.0 [0.0, 100.0]", "+10.0 [-10.0, +30.0]"]
+    with pytest.raises(ValueError, match=r"^metric must be one of success, collision, hit_mine, timeout, got 'x'$"):
+        compare(cells, metric="x")
+    done = subprocess.run(CLI + ["compare", f"{folder}:ref", f"{folder}:x", "--metric", "hit_mine"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[3].startswith(f"| {folder}:x | 2 | 20.0 [")

@@ -27,6 +27,11 @@ cell. The first cell named is the reference. Per cell, over its seeds:
                                     interval
 ==================================  ================================================================
 
+``--metric`` (``collision``, ``hit_mine`` or ``timeout``; default ``success``) compares that outcome's
+rate instead: every column above is then computed from it and named after it (``final_collision_mean``,
+``late_collision``, ``peak_collision``, ...; ``final_return`` stays), and the headers say which rate
+it is. The peak of a failure rate is still its highest point.
+
 The final success here is the *mean* over seeds with its t CI; a report's ``summary.csv``
 (:mod:`.report`) gives the IQM over seeds with its bootstrap CI (``final_success_iqm``). With fewer
 than 4 seeds the IQM is the mean, but the two intervals still differ.
@@ -50,7 +55,9 @@ COMPARE_COLUMNS = ("cell", "seeds", "final_success_mean", "final_success_mean_ci
                    "peak_success", "peak_trial", "final_return")
 HEADERS = ("cell", "seeds", "final success, mean [95% t CI]", "diff of means vs first [95% bootstrap CI]", "p (MWU)",
            "late success", "late std", "peak (trials)", "final return")
-"""The header of :func:`markdown`'s table."""
+"""The header of :func:`markdown`'s table (for ``metric="success"``; another metric's name replaces "success")."""
+METRICS = ("success", "collision", "hit_mine", "timeout")
+"""The outcome rates of an ``intervals.csv`` that :func:`compare` can compare."""
 BOOTSTRAP_SEED = 20_240_618
 """The seed of the generator behind the bootstrap CI of each difference of means (:func:`compare`)."""
 
@@ -75,18 +82,21 @@ def load_cell(name: str) -> pd.DataFrame:
     return frame
 
 
-def compare(cells: Sequence[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
-    """The comparison table (module doc) of ``(name, interval rows)`` pairs; the first is the reference."""
+def compare(cells: Sequence[tuple[str, pd.DataFrame]], metric: str = "success") -> pd.DataFrame:
+    """The comparison table (module doc) of ``(name, interval rows)`` pairs on the rate ``metric`` (one of
+    :data:`METRICS`); the first pair is the reference. Columns: :func:`columns` of ``metric``."""
     if not cells:
         raise ValueError("name at least one cell")
-    finals = [_finals(frame) for _, frame in cells]
+    if metric not in METRICS:
+        raise ValueError(f"metric must be one of {', '.join(METRICS)}, got {metric!r}")
+    finals = [_finals(frame, metric) for _, frame in cells]
     rows = []
     for (name, frame), final in zip(cells, finals):
         reference = finals[0]
         low, high = t_interval(final)
         diff_low, diff_high = bootstrap_diff_ci(final, reference, seed=BOOTSTRAP_SEED)
-        late = _late(frame)
-        curve = frame.groupby("trial_end")["success"].mean().sort_index()
+        late = _late(frame, metric)
+        curve = frame.groupby("trial_end")[metric].mean().sort_index()
         peak = int(np.argmax(curve.to_numpy()))
         rows.append({
             "cell": name,
@@ -104,30 +114,38 @@ def compare(cells: Sequence[tuple[str, pd.DataFrame]]) -> pd.DataFrame:
             "peak_trial": int(curve.index[peak]),
             "final_return": float(frame.sort_values("interval").groupby("run_id")["accumulated_return"].last().mean()),
         })
-    return pd.DataFrame(rows, columns=COMPARE_COLUMNS)
+    table = pd.DataFrame(rows, columns=COMPARE_COLUMNS)
+    return table.rename(columns=dict(zip(COMPARE_COLUMNS, columns(metric))))
 
 
-def _finals(frame: pd.DataFrame) -> np.ndarray:
-    return frame.sort_values("interval").groupby("run_id")["success"].last().to_numpy(dtype=float)
+def columns(metric: str = "success") -> tuple[str, ...]:
+    """The column names of :func:`compare`'s table on ``metric``: :data:`COMPARE_COLUMNS` with its name."""
+    return tuple(name.replace("success", metric) for name in COMPARE_COLUMNS)
 
 
-def _late(frame: pd.DataFrame) -> pd.DataFrame:
-    """Per run: mean and std (ddof 1) of the success over the last half of its intervals."""
+def _finals(frame: pd.DataFrame, metric: str) -> np.ndarray:
+    return frame.sort_values("interval").groupby("run_id")[metric].last().to_numpy(dtype=float)
+
+
+def _late(frame: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Per run: mean and std (ddof 1) of the rate ``metric`` over the last half of its intervals."""
     def one(run: pd.DataFrame) -> pd.Series:
-        success = run.sort_values("interval")["success"].to_numpy(dtype=float)
+        success = run.sort_values("interval")[metric].to_numpy(dtype=float)
         half = success[len(success) // 2 :]
         return pd.Series({"mean": half.mean(), "std": half.std(ddof=1) if len(half) > 1 else 0.0})
 
     return pd.DataFrame([one(run) for _, run in frame.groupby("run_id")])
 
 
-def markdown(table: pd.DataFrame) -> str:
-    """The comparison as a Markdown table (rates in percent, one decimal), header :data:`HEADERS`.
+def markdown(table: pd.DataFrame, metric: str = "success") -> str:
+    """The comparison as a Markdown table (rates in percent, one decimal), header :data:`HEADERS` with
+    ``metric``'s name for "success" (``table`` is :func:`compare`'s on that metric).
 
-    Its final success is the mean over seeds with its t CI, its difference the difference of means
+    Its final rate is the mean over seeds with its t CI, its difference the difference of means
     with its bootstrap CI (module doc).
     """
-    header = list(HEADERS)
+    header = [h.replace("success", metric.replace("_", " ")) for h in HEADERS]
+    table = table.rename(columns=dict(zip(columns(metric), COMPARE_COLUMNS)))
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
 
     def pct(value: float) -> str:
