@@ -210,3 +210,11 @@ def test_patch_centres_and_paths_agree_with_the_world(seed: int, radius: int, de
                 assert all(sim.field.eps[0, cy, cx] >= c.eps_0 for cx, cy in marked)
         if res.world_done[0]:
             break
+
+
+def test_the_pheromone_shade_is_a_log_scale_that_shows_faint_tails() -> None:
+    from sb3_pcdqn.envs.render import pheromone_shade
+
+    eps = np.array([10.0, 1.0, 1e-2, 1e-5, 1e-6, 0.0])  # eps_max 10: 0, 1, 3, 6, 7 decades below it, then the floor
+    assert pheromone_shade(eps, 0.0, 10.0).tolist() == pytest.approx([1.0, 5 / 6, 3 / 6, 0.0, 0.0, 0.0])
+    assert pheromone_shade(np.array([0.5, 0.6]), 0.5, 10.0)[0] == 0.0  # at eps_min: no shade

@@ -31,17 +31,32 @@ _AGENTS = np.array(
 )
 
 
+SHADE_DECADES = 6
+"""Decades of pheromone level the blue shade spans: eps_max is full blue, eps_max / 10**6 barely tinted."""
+
+
+def pheromone_shade(eps: np.ndarray, eps_min: float, eps_max: float) -> np.ndarray:
+    """The share of blue of each node: ``1 + log10(eps / eps_max) / SHADE_DECADES``, clipped to [0, 1], and 0
+    at eps_min or below. On a log scale, because every level above eps_min makes a node an attractor
+    candidate: the faint tails that diffusion spreads steer agents as surely as the mark itself."""
+    eps = np.asarray(eps, dtype=np.float64)
+    above = eps > eps_min
+    with np.errstate(divide="ignore"):
+        shade = 1.0 + np.log10(np.where(above, eps, 1.0) / eps_max) / SHADE_DECADES
+    return np.where(above, np.clip(shade, 0.0, 1.0), 0.0)
+
+
 def render_world(sim: MinefieldSim, world: int = 0, cell: int = 16) -> np.ndarray:
     """(size * cell, size * cell, 3) uint8 image of ``world``, north up.
 
-    Pheromone shades the background blue by sqrt(eps / eps_max); mines are dark squares, agents on
-    the field coloured discs (agent i gets colour i mod 8), targets rings: green for a shared target,
-    else in the colour of the first agent heading for it.
+    Pheromone shades the background blue by :func:`pheromone_shade` (a log scale of the level); mines
+    are dark squares, agents on the field coloured discs (agent i gets colour i mod 8), targets rings:
+    green for a shared target, else in the colour of the first agent heading for it.
     """
     core, S = sim.core, sim.config.size
     level = np.zeros((S, S))
     if sim.field is not None:
-        level = np.sqrt(np.clip(sim.field.eps[world] / sim.config.eps_max, 0.0, 1.0))  # faint traces show
+        level = pheromone_shade(sim.field.eps[world], sim.config.eps_min, sim.config.eps_max)
     rgb = _BACKGROUND[None, None] * (1 - level[..., None]) + _PHEROMONE[None, None] * level[..., None]
     img = np.repeat(np.repeat(rgb[::-1], cell, axis=0), cell, axis=1).astype(np.uint8)  # row 0 = north
     img[::cell, :] = _GRID
