@@ -1,10 +1,10 @@
 # Fair tuning on the hidden-target task (the target seen only within 3 cells, no distance in the reward),
 # the medium on: the RL knobs that hidden_d3qn_per.yaml searches, same ranges, budget and seeds, plus the
-# medium's knobs. Each Optuna trial trains two seeds for 600 trials; the objective is the mean success
-# over their last 200. The reward is the package's default form (reward: paper).
+# medium's knobs. Each Optuna trial trains two seeds for 1000 trials; the objective is the mean success
+# over their last 300. The reward is the package's default form (reward: paper).
 name: stig_hidden_pcdqn
 env: {n_agents: 4, size: 16, n_mines: 15, target_visibility: radius, target_radius: 3, lambda_: 0.0}
-train: {trials: 600, interval: 100, n_worlds: 1}
+train: {trials: 1000, interval: 100, n_worlds: 1}
 grid: {seed: [0, 1]}
 search:
   algo.learning_rate: {low: 1.0e-4, high: 3.0e-3, log: true}
@@ -18,4 +18,4 @@ search:
   env.attractor_reward: {choices: [paper, potential]}
   env.deposit: {choices: [arrival, path]}
   env.patch_radius: {choices: [0, 1, 2]}
-tune: {sampler: tpe, pruner: median, seed: 0, objective_trials: 200, startup_trials: 6}
+tune: {sampler: tpe, pruner: median, seed: 0, objective_trials: 300, startup_trials: 8}

@@ -1,10 +1,10 @@
 # Fair tuning on the paper's task, the medium on, with the options that let agents sense each other: the
 # RL knobs that paper_d3qn_per.yaml searches, same ranges, budget and seeds, plus the medium's knobs, the
-# patch (radius 1 or 2) and the presence channel. Each Optuna trial trains two seeds for 600 trials; the
-# objective is the mean success over their last 200. The reward is the package's default form (reward: paper).
+# patch (radius 1 or 2) and the presence channel. Each Optuna trial trains two seeds for 1000 trials; the
+# objective is the mean success over their last 300. The reward is the package's default form (reward: paper).
 name: stig_paper_pcdqn
 env: {n_agents: 4, size: 16, n_mines: 15}
-train: {trials: 600, interval: 100, n_worlds: 1}
+train: {trials: 1000, interval: 100, n_worlds: 1}
 grid: {seed: [0, 1]}
 search:
   algo.learning_rate: {low: 1.0e-4, high: 3.0e-3, log: true}
@@ -18,4 +18,4 @@ search:
   env.patch_radius: {choices: [1, 2]}
   env.presence: {choices: [false, true]}
   env.presence_evaporation: {low: 0.2, high: 1.0}
-tune: {sampler: tpe, pruner: median, seed: 0, objective_trials: 200, startup_trials: 6}
+tune: {sampler: tpe, pruner: median, seed: 0, objective_trials: 300, startup_trials: 8}
