@@ -39,7 +39,7 @@ def test_paper_grid_is_the_papers_setup() -> None:
 
 
 def test_every_reproduction_grid_has_its_planner_ceiling_on_the_same_layouts() -> None:
-    for name in ("paper", "tan2008", "scale") + SHAPED:
+    for name in ("paper", "tan2008", "scale", "stigmergy") + SHAPED:
         runs = load_grid(GRIDS / f"{name}.yaml").runs()
         planned = {(tuple(r.env[k] for k in LAYOUT_KNOBS), r.seed) for r in runs if r.learner == "planner"}
         for run in runs:
@@ -102,3 +102,38 @@ def test_shipped_tune_file_searches_the_papers_knobs() -> None:
     names = {p.name for p in tune.params}
     assert {"env.sigma", "env.lambda_", "env.beta", "env.evaporation", "env.c"} <= names
     assert tune.seeds == (0, 1) and tune.objective_trials == 500 and tune.base.train.trials == 2000
+
+
+def test_stigmergy_grid_runs_each_learner_with_its_own_tuned_values_on_both_tasks() -> None:
+    """grids/stigmergy.yaml: per task, pcdqn (and pcdqn_off, its values with the medium off) takes
+    reports/stigmergy/tune/<task>_pcdqn/best.yaml and d3qn_per <task>_d3qn_per's, to 3 significant digits;
+    the hidden task hides the target beyond 3 cells and drops r_range; every learner has its planner."""
+    runs = load_grid(GRIDS / "stigmergy.yaml").runs()
+    assert len(runs) == 80 and sorted({r.seed for r in runs}) == list(range(10))
+    assert {(r.env["n_agents"], r.env["size"], r.env["n_mines"], r.env["reward"], r.train.trials) for r in runs} == \
+           {(4, 16, 15, "paper", 2000)}
+    for run in runs:
+        task, _, learner = run.cell["variant"].partition("_")
+        hidden = (run.env["target_visibility"], run.env["target_radius"], run.env["lambda_"]) == ("radius", 3, 0.0)
+        assert hidden == (task == "hidden"), run.run_id
+        assert run.env["pheromone"] == (learner == "pcdqn"), run.run_id
+        if learner == "planner":
+            assert run.learner == "planner"
+            continue
+        study = f"{task}_{'pcdqn' if learner.startswith('pcdqn') else 'd3qn_per'}"
+        values = yaml.safe_load((REPORTS / "stigmergy" / "tune" / study / "best.yaml").read_text())
+        for section, got in (("algo", run.algo), ("env", run.env)):
+            want = {k: _three_digits(v) if isinstance(v, float) else v for k, v in values.get(section, {}).items()}
+            assert {k: got.get(k) for k in want} == want, (run.run_id, section)
+
+
+def test_stigmergy_tune_files_give_both_learners_the_same_rl_box_budget_and_seeds() -> None:
+    folder = REPORTS / "stigmergy" / "tune"
+    for task in ("hidden", "paper"):
+        on, off = (load_tune(folder / f"{task}_{learner}.yaml") for learner in ("pcdqn", "d3qn_per"))
+        rl_on = {p for p in on.params if p.name.startswith("algo.")}
+        assert rl_on == set(off.params) and len(rl_on) == 4
+        assert {p.name.split(".")[0] for p in set(on.params) - rl_on} == {"env"}
+        assert (on.seeds, on.objective_trials, on.base.train.trials) == (off.seeds, off.objective_trials,
+                                                                         off.base.train.trials) == ((0, 1), 300, 1000)
+        assert on.base.env["pheromone"] and not off.base.env["pheromone"]

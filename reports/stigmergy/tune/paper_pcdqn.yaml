@@ -3,7 +3,7 @@
 # patch (radius 1 or 2) and the presence channel. Each Optuna trial trains two seeds for 1000 trials; the
 # objective is the mean success over their last 300. The reward is the package's default form (reward: paper).
 name: stig_paper_pcdqn
-env: {n_agents: 4, size: 16, n_mines: 15}
+env: {n_agents: 4, size: 16, n_mines: 15, patch_radius: 1}  # the searched choices below set it
 train: {trials: 1000, interval: 100, n_worlds: 1}
 grid: {seed: [0, 1]}
 search:
