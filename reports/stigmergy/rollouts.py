@@ -1,7 +1,8 @@
-"""What the medium does in a trained model's greedy trials: ``python reports/stigmergy/rollouts.py ZIP [ZIP ...]``.
+"""What the medium does in trained models' greedy trials: ``python reports/stigmergy/rollouts.py GRID VARIANT [...]``.
 
-For each model zip (read without unpickling), 400 greedy trials on its own env config, seed 1000, one
-world. Besides the four outcome rates it splits the agents of each trial by when they were on the field:
+For each variant of the grid output folder GRID, every seed's ``model.zip`` (read without unpickling)
+plays 400 greedy trials on its own env config, seed 1000, one world; a row is the mean over the seeds.
+Besides the four outcome rates it splits the agents of each trial by when they were on the field:
 
 - *before the first arrival*: every agent, up to the step on which the trial's first agent arrived (the
   step a mark can first be laid); *after it*: the agents still on the field then, the followers;
@@ -99,17 +100,22 @@ def rollouts(path: str) -> dict[str, float]:
     }
 
 
-def main(paths: list[str]) -> None:
+def main(argv: list[str]) -> None:
+    from pathlib import Path
+
+    grid, variants = Path(argv[0]), argv[1:]
     columns = ("arrived", "hit_mine", "collision", "timeout", "finder_trials", "follower_success",
                "followers_per_trial", "steps_to_target_after", "approach_before", "approach_after",
                "attractor_held_after", "blind_neighbours")
-    print("| model | " + " | ".join(c.replace("_", " ") for c in columns) + " |")
-    print("|---" * (len(columns) + 1) + "|")
-    for path in paths:
-        row = rollouts(path)
+    print("| variant | seeds | " + " | ".join(c.replace("_", " ") for c in columns) + " |")
+    print("|---" * (len(columns) + 2) + "|")
+    for variant in variants:
+        zips = sorted((grid / "runs").glob(f"{variant}__seed=*/model.zip"))
+        rows = [rollouts(str(path)) for path in zips]
+        row = {c: float(np.nanmean([r[c] for r in rows])) for c in columns}
         cells = [f"{row[c]:.3f}" if c in ("approach_before", "approach_after", "steps_to_target_after",
                                           "followers_per_trial") else f"{100 * row[c]:.1f}%" for c in columns]
-        print(f"| {path} | " + " | ".join(cells) + " |")
+        print(f"| {variant} | {len(rows)} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":
