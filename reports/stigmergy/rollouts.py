@@ -14,7 +14,10 @@ Besides the four outcome rates it splits the agents of each trial by when they w
 - ``attractor held after``: the share of the followers' steps on which the agent holds an attractor;
 - ``blind neighbours``: the share of agent-steps with another agent on the field within 2 cells
   (Chebyshev) but on none of the 8 sonar rays (a knight's move away), the configuration the sonar
-  cannot see.
+  cannot see;
+- ``collisions unseen``: of the agents that collided, the share whose every partner (the agents that
+  collided on the same cell) was, before the move, on none of its 8 sonar rays: the collisions the
+  sonar could not have warned of (compass8 tasks only; the moved-to cell is the action's).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import sys
 
 import numpy as np
 
+from sb3_pcdqn.envs.core import DX, DY
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.experiments.evaluate import load_policy, read_run_config
 
@@ -42,6 +46,7 @@ def rollouts(path: str) -> dict[str, float]:
     approach = {"before": [0.0, 0], "after": [0.0, 0]}
     held_after = [0, 0]
     blind = [0, 0]
+    unseen = [0, 0]
     first_arrival: int | None = None
     following = np.zeros(n, dtype=bool)
     while trials < TRIALS:
@@ -57,7 +62,15 @@ def rollouts(path: str) -> dict[str, float]:
             held_after[0] += int((env.sim.att_has[0] & following & active).sum())
             held_after[1] += int((following & active).sum())
         actions, _ = policy.predict(obs, deterministic=True)
+        size = env.sim.config.size
+        x1 = np.clip(x0 + DX[actions], 0, size - 1)  # a move off the field is not made (compass8)
+        y1 = np.clip(y0 + DY[actions], 0, size - 1)
         obs, _, _, infos = env.step(actions)
+        crashed = np.flatnonzero([infos[k].get("outcome") == "collision" for k in range(n)])
+        for k in crashed.tolist():
+            partners = [j for j in crashed.tolist() if j != k and (x1[j], y1[j]) == (x1[k], y1[k])]
+            unseen[0] += all(not on_ray[k, j] for j in partners)
+            unseen[1] += 1
         record = infos[0].get("trial")  # the trial ended: the world already holds the next one
         t = int(record.steps) if record is not None else int(core.t[0])
         arrived = np.array([infos[k].get("outcome") == "arrived" for k in range(n)])
@@ -97,6 +110,7 @@ def rollouts(path: str) -> dict[str, float]:
         "approach_after": approach["after"][0] / max(approach["after"][1], 1),
         "attractor_held_after": held_after[0] / held_after[1] if held_after[1] else float("nan"),
         "blind_neighbours": blind[0] / blind[1],
+        "collisions_unseen": unseen[0] / unseen[1] if unseen[1] else float("nan"),
     }
 
 
@@ -106,7 +120,7 @@ def main(argv: list[str]) -> None:
     grid, variants = Path(argv[0]), argv[1:]
     columns = ("arrived", "hit_mine", "collision", "timeout", "finder_trials", "follower_success",
                "followers_per_trial", "steps_to_target_after", "approach_before", "approach_after",
-               "attractor_held_after", "blind_neighbours")
+               "attractor_held_after", "blind_neighbours", "collisions_unseen")
     print("| variant | seeds | " + " | ".join(c.replace("_", " ") for c in columns) + " |")
     print("|---" * (len(columns) + 2) + "|")
     for variant in variants:
