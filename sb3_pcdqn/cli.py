@@ -9,7 +9,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from sb3_pcdqn.envs.core import OUTCOMES
-from sb3_pcdqn.envs.records import TrialRecord, finished_trials, outcome_rates
+from sb3_pcdqn.envs.records import RATE_COLUMNS, TrialRecord, finished_trials, outcome_rates
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import PCDQNError
 from sb3_pcdqn.grids import shipped
@@ -115,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("cells", nargs="+", metavar="DIR[:VARIANT]",
                          help="cells of grid report folders; the first is the reference")
     compare.add_argument("--out", help="also write the table to this CSV file")
-    compare.add_argument("--metric", choices=("success", "collision", "hit_mine", "timeout"), default="success",
+    compare.add_argument("--metric", choices=RATE_COLUMNS, default="success",
                          help="the rate to compare (default: success)")
 
     evaluate = verbs.add_parser("evaluate", help="greedy trials of a saved model zip; prints the four rates")

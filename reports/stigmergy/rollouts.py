@@ -38,7 +38,7 @@ def rollouts(path: str) -> dict[str, float]:
     config = read_run_config(path)
     env = make_minefield_vec_env(n_worlds=1, seed=SEED, **config["env"])
     policy = load_policy(path, env)
-    core, n = env.sim.core, env.n_agents
+    core, n, size = env.sim.core, env.n_agents, env.sim.config.size
     obs = env.reset()
     counts = {"arrived": 0, "hit_mine": 0, "collision": 0, "timeout": 0}
     trials = finder_trials = followers = followers_arrived = 0
@@ -62,19 +62,19 @@ def rollouts(path: str) -> dict[str, float]:
             held_after[0] += int((env.sim.att_has[0] & following & active).sum())
             held_after[1] += int((following & active).sum())
         actions, _ = policy.predict(obs, deterministic=True)
-        size = env.sim.config.size
         x1 = np.clip(x0 + DX[actions], 0, size - 1)  # a move off the field is not made (compass8)
         y1 = np.clip(y0 + DY[actions], 0, size - 1)
         obs, _, _, infos = env.step(actions)
-        crashed = np.flatnonzero([infos[k].get("outcome") == "collision" for k in range(n)])
+        outcome = [infos[k].get("outcome") for k in range(n)]  # None: still on the field (or padding)
+        crashed = np.flatnonzero([o == "collision" for o in outcome])
         for k in crashed.tolist():
             partners = [j for j in crashed.tolist() if j != k and (x1[j], y1[j]) == (x1[k], y1[k])]
             unseen[0] += all(not on_ray[k, j] for j in partners)
             unseen[1] += 1
         record = infos[0].get("trial")  # the trial ended: the world already holds the next one
         t = int(record.steps) if record is not None else int(core.t[0])
-        arrived = np.array([infos[k].get("outcome") == "arrived" for k in range(n)])
-        stays = active & np.array([infos[k].get("outcome") is None for k in range(n)])
+        arrived = np.array([o == "arrived" for o in outcome])
+        stays = active & np.array([o is None for o in outcome])
         phase = "before" if first_arrival is None else "after"
         if record is None:  # positions after the step are the world's; arrivals are at distance 0
             d1 = np.hypot(core.x[0] - core.own_target_x[0], core.y[0] - core.own_target_y[0])
@@ -89,7 +89,6 @@ def rollouts(path: str) -> dict[str, float]:
             following = stays.copy()  # on the field after the first arrival's step
         elif first_arrival is not None:
             follow_steps.extend([t - first_arrival] * int((following & arrived).sum()))
-        record = infos[0].get("trial")
         if record is not None:
             trials += 1
             for key in counts:

@@ -15,6 +15,10 @@ from typing import Any
 
 from sb3_pcdqn.envs.core import OUTCOMES
 
+RATE_COLUMNS = ("success", "collision", "hit_mine", "timeout")
+"""The four outcome rates as a grid's ``intervals.csv`` names them (``arrived`` is ``success`` there): the
+rates ``sb3-pcdqn compare --metric`` takes."""
+
 
 @dataclass(frozen=True, slots=True)
 class TrialRecord:

@@ -116,19 +116,13 @@ class MinefieldSim:
         """Start trial 0 of every world; returns observations (K, N, D)."""
         self.core.reset(seed)
         self._attractor_keys = _rng.hash_keys(self.core.world_seeds, self.core.world_index, _rng.STREAM_ATTRACTOR)
-        if self.field is not None:
-            self.field.reset()
-        self._start_medium(np.arange(self.n_worlds))
-        self.att_has[:] = False
+        self._start_medium(None)
         return self.observe()
 
     def next_trial(self, worlds: np.ndarray) -> np.ndarray:
         """Start the next trial of ``worlds``; returns their observations (len(worlds), N, D)."""
         self.core.next_trial(worlds)
-        if self.field is not None:
-            self.field.reset(worlds)
         self._start_medium(worlds)
-        self.att_has[worlds] = False
         return self.observe(worlds)
 
     def set_layout(self, world: int, mines: list[tuple[int, int]], starts: list[tuple[int, int]],
@@ -137,19 +131,21 @@ class MinefieldSim:
         an empty medium; returns the world's observations (1, N, D)."""
         self.core.set_layout(world, mines, starts, targets)
         worlds = np.array([world])
-        if self.field is not None:
-            self.field.reset(worlds)
         self._start_medium(worlds)
-        self.att_has[worlds] = False
         return self.observe(worlds)
 
-    def _start_medium(self, worlds: np.ndarray) -> None:
-        """Clear the presence channel and start the paths of ``worlds``' new trials at the agents' starts."""
+    def _start_medium(self, worlds: np.ndarray | None) -> None:
+        """The medium of ``worlds``' new trials (all when None): both fields empty, no attractors held, and
+        the paths started at the agents' starts."""
+        sel = slice(None) if worlds is None else worlds
+        if self.field is not None:
+            self.field.reset(worlds)
         if self.presence is not None:
             self.presence.reset(worlds)
         if self._path is not None:
             core = self.core
-            self._path[worlds, :, 0] = core.y[worlds] * core.S + core.x[worlds]
+            self._path[sel, :, 0] = core.y[sel] * core.S + core.x[sel]
+        self.att_has[sel] = False
 
     # ------------------------------------------------------------------ stepping
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, StepResult]:

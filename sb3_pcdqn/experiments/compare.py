@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from sb3_pcdqn.envs.records import RATE_COLUMNS
 from sb3_pcdqn.experiments.intervals import cell_axes
 from sb3_pcdqn.experiments.stats import bootstrap_diff_ci, mann_whitney_p, t_interval
 
@@ -56,7 +57,7 @@ COMPARE_COLUMNS = ("cell", "seeds", "final_success_mean", "final_success_mean_ci
 HEADERS = ("cell", "seeds", "final success, mean [95% t CI]", "diff of means vs first [95% bootstrap CI]", "p (MWU)",
            "late success", "late std", "peak (trials)", "final return")
 """The header of :func:`markdown`'s table (for ``metric="success"``; another metric's name replaces "success")."""
-METRICS = ("success", "collision", "hit_mine", "timeout")
+METRICS = RATE_COLUMNS
 """The outcome rates of an ``intervals.csv`` that :func:`compare` can compare."""
 BOOTSTRAP_SEED = 20_240_618
 """The seed of the generator behind the bootstrap CI of each difference of means (:func:`compare`)."""
@@ -130,8 +131,8 @@ def _finals(frame: pd.DataFrame, metric: str) -> np.ndarray:
 def _late(frame: pd.DataFrame, metric: str) -> pd.DataFrame:
     """Per run: mean and std (ddof 1) of the rate ``metric`` over the last half of its intervals."""
     def one(run: pd.DataFrame) -> pd.Series:
-        success = run.sort_values("interval")[metric].to_numpy(dtype=float)
-        half = success[len(success) // 2 :]
+        rates = run.sort_values("interval")[metric].to_numpy(dtype=float)
+        half = rates[len(rates) // 2 :]
         return pd.Series({"mean": half.mean(), "std": half.std(ddof=1) if len(half) > 1 else 0.0})
 
     return pd.DataFrame([one(run) for _, run in frame.groupby("run_id")])
