@@ -69,61 +69,59 @@ def packed_case(task: dict[str, Any], algo: dict[str, Any], trials: int, repeats
 
 
 def step_breakdown(task: dict[str, Any], algo: dict[str, Any], warm_timesteps: int, repeats: int) -> dict[str, Any]:
-    """Microseconds of each part of one VecEnv step (one gradient step with train_freq 1) and of the whole."""
+    """Microseconds of each part of one VecEnv step (one gradient step with train_freq 1) and of the whole.
+
+    The parts are the engine's (``model.engine``, sb3_pcdqn/dqn/engine.py), called as ``train_round``
+    calls them: sample, forward (the online pass over s and s', the target pass over s', the target
+    values), loss (the head's loss and its gradient by autograd), backward (the network's), optimizer
+    (clipping and Adam, at learning rate 0 so the network stays as trained), priorities.
+    """
     import numpy as np
     import torch as th
 
     import sb3_pcdqn
-    from sb3_pcdqn.dqn.functional import Batch, backward, clip_grad_norm, loss_gradient, q_values, td_loss
     from sb3_pcdqn.experiments.learners import LEARNERS
 
     env = sb3_pcdqn.make_minefield_vec_env(n_worlds=1, seed=0, **task)
     model: Any = LEARNERS["pcdqn"].build(algo, env, 0, device="cpu")
     model.learn(total_timesteps=warm_timesteps)
-    flat = model._flat_policy()
-    layout, online, target, grads, adam = flat.layout, flat.online, flat.target, flat.grads, flat.adam
+    engine = model.engine
+    stack, network, head = engine.stack, engine.network, engine.head
     batch_size, obs = model.batch_size, env.reset()
-    batch, indices = model._sample(batch_size)
-    stacked = Batch(*(t.unsqueeze(0) for t in batch))
+    betas = np.array([0.4])
+    batch, indices = engine.replay.sample([0], batch_size, betas)
     state: dict[str, Any] = {}
 
     def forward() -> None:
-        with th.no_grad():
-            inputs: list[th.Tensor] = []
-            state["next_target"] = q_values(layout, target.columns, stacked.next_observations, flat.mixer)
-            both = q_values(
-                layout, online.columns, th.cat([stacked.observations, stacked.next_observations], 1), flat.mixer, inputs
-            )
-            state["q"], state["next_online"] = both[:, :batch_size], both[:, batch_size:]
-            state["inputs"] = [h[:, :, :batch_size] for h in inputs]
+        out, next_online, tape = network.forward_train(stack.online, batch.observations, batch.next_observations)
+        state["target"] = head.target(network.forward(stack.target, batch.next_observations), next_online, batch)
+        state["out"], state["tape"] = out, tape
 
     def loss() -> None:
-        with th.no_grad():
-            current = state["q"].gather(-1, stacked.actions)
-            _, td, _ = td_loss(current, state["next_target"], state["next_online"], stacked)
-            state["td"] = td
-            state["grad_out"] = loss_gradient(td, stacked.weights) * flat.picker[stacked.actions.squeeze(-1)]
+        with th.enable_grad():
+            output = state["out"].detach().requires_grad_(True)
+            value, errors = head.loss(head.chosen(output, batch.actions), state["target"], batch.weights)
+            (state["grad_out"],) = th.autograd.grad(value.sum(), output)
+        state["errors"] = errors
 
     def backward_pass() -> None:
-        with th.no_grad():
-            backward(online.columns, state["inputs"], state["grad_out"], grads.columns)
+        network.backward(state["tape"], state["grad_out"], stack.grads)
 
     def optimizer() -> None:
-        with th.no_grad():
-            clip_grad_norm(grads.flat, model.max_grad_norm)
-            adam.step(np.array([0.0]))  # lr 0: the moments move, the network does not
+        stack.clip_gradients(model.max_grad_norm)
+        stack.adam.step(np.array([0.0]), [0])  # lr 0: the moments move, the network does not
 
     forward()
     loss()
-    td_numpy = state["td"][0].reshape(-1).numpy().copy()
+    errors = state["errors"].numpy().copy()
     actions = np.zeros(env.num_envs, dtype=np.int64)
     parts: dict[str, Callable[[], Any]] = {
-        "sample": lambda: model._sample(batch_size),
+        "sample": lambda: engine.replay.sample([0], batch_size, betas),
         "forward": forward,
         "loss": loss,
         "backward": backward_pass,
         "optimizer": optimizer,
-        "priorities": lambda: model.replay_buffer.update_priorities(indices, td_numpy),
+        "priorities": lambda: engine.replay.update_priorities([0], indices, errors),
         "predict": lambda: model.predict(obs),
         "env": lambda: env.step(actions),
     }
@@ -137,6 +135,45 @@ def step_breakdown(task: dict[str, Any], algo: dict[str, Any], warm_timesteps: i
     row["step"] = statistics.median(whole)
     row["other"] = row["step"] - sum(row[name] for name in PARTS)
     return row
+
+
+def step_multiply_adds(sizes: tuple[int, ...], batch_size: int, double_q: bool = True) -> int:
+    """Multiply-adds of one gradient step of one model of layer widths ``sizes`` (input .. head output)
+    on ``batch_size`` rows: the online pass (over s and s' with double_q), the target pass over s', and
+    the backward (one product per layer for the weight gradients, one per hidden layer for the inputs')."""
+    layer = [a * b for a, b in zip(sizes[:-1], sizes[1:])]
+    forward = sum(layer) * batch_size
+    return forward * (2 if double_q else 1) + forward + forward + (sum(layer) - layer[0]) * batch_size
+
+
+def packed_step_floor(task: dict[str, Any], algo: dict[str, Any], seeds: int, repeats: int) -> dict[str, Any]:
+    """One gradient step of ``seeds`` packed models per seed, in microseconds, beside its floor: the step's
+    multiply-adds at the rate this machine's torch reaches on one large matrix product."""
+    import numpy as np
+    import torch as th
+
+    import sb3_pcdqn
+    from sb3_pcdqn.dqn.engine import Engine
+    from sb3_pcdqn.experiments.learners import LEARNERS
+
+    models = []
+    for seed in range(seeds):
+        env = sb3_pcdqn.make_minefield_vec_env(n_worlds=1, seed=seed, **task)
+        model: Any = LEARNERS["pcdqn"].build({**algo, "learning_starts": 0}, env, seed, device="cpu")
+        model.learn(total_timesteps=4 * model.batch_size)
+        models.append(model)
+    engine = Engine.of(models)
+    rows, lr, betas = list(range(seeds)), np.zeros(seeds), np.full(seeds, 0.4)
+    batch = models[0].batch_size
+    per_seed = _microseconds(lambda: engine.train_round(rows, 1, batch, lr, betas), repeats, calls=100) / seeds
+    a, b = th.randn(512, 512), th.randn(512, 512)
+    matmul_us = _microseconds(lambda: th.mm(a, b), repeats, calls=50)
+    rate = 512**3 / (matmul_us * 1e-6)  # multiply-adds per second
+    sizes = engine.network.layout.sizes if hasattr(engine.network, "layout") else None
+    macs = step_multiply_adds(tuple(sizes), batch) if sizes else 0
+    floor = macs / rate * 1e6
+    return {"seeds": seeds, "batch": batch, "step_per_seed_us": per_seed, "multiply_adds": macs,
+            "gmacs_per_s": rate / 1e9, "floor_us": floor, "step_vs_floor": per_seed / floor if floor else float("nan")}
 
 
 def _microseconds(fn: Callable[[], Any], repeats: int, calls: int = 400) -> float:

@@ -50,7 +50,8 @@ def test_each_learner_builds_its_class_and_policy(name: str) -> None:
 
 def test_network_defaults_fill_what_a_config_leaves_out() -> None:
     assert LEARNERS["pcdqn"].network_kwargs({}) == {"net_arch": list(DEFAULT_NET_ARCH), "dueling": True,
-                                                   "dueling_net_arch": []}
+                                                   "dueling_net_arch": [], "distributional": False,
+                                                   "n_quantiles": 50}
     assert LEARNERS["qrdqn"].network_kwargs({"net_arch": [8]}) == {"net_arch": [8], "n_quantiles": 50}
     model = LEARNERS["qrdqn"].build({"learning_starts": 50, "buffer_size": 100}, _env(), seed=0, device="cpu")
     assert {k: model.policy_kwargs[k] for k in ("net_arch", "n_quantiles")} == {"net_arch": [256], "n_quantiles": 50}
@@ -70,7 +71,7 @@ def test_baselines_take_pcdqns_defaults_for_what_they_share() -> None:
 def test_algo_schema_is_the_registry_by_key() -> None:
     assert ALGO_SCHEMA["learning_rate"][1] == ("pcdqn", "sb3_dqn", "qrdqn")
     assert ALGO_SCHEMA["n_steps"][1] == ("pcdqn", "sb3_dqn")
-    assert ALGO_SCHEMA["dueling"][1] == ("pcdqn",) and ALGO_SCHEMA["n_quantiles"][1] == ("qrdqn",)
+    assert ALGO_SCHEMA["dueling"][1] == ("pcdqn",) and ALGO_SCHEMA["n_quantiles"][1] == ("pcdqn", "qrdqn")
     assert set(ALGO_SCHEMA) == {k for learner in LEARNERS.values() for k in learner.keys}
 
 

@@ -37,6 +37,8 @@ def _weights(model: PCDQN) -> th.Tensor:
     (1, {"buffer_size": 300}),  # the buffers wrap around
     (1, {"n_steps": 3}),  # each buffer folds its own n-step rows
     (1, {"prioritized": False, "double_q": False, "dueling": False}),
+    (1, {"distributional": True, "n_quantiles": 5}),  # the quantile head
+    (1, {"dueling_net_arch": [8]}),  # a network the kernel does not cover: the autograd reference
 ])
 def test_each_seed_of_a_pack_trains_as_if_alone(worlds: int, algo: dict) -> None:
     seeds, trials = [3, 5, 8], 120
@@ -76,6 +78,31 @@ def test_finish_is_reported_per_seed_and_the_model_saves_and_loads(tmp_path) -> 
                                       run.model.predict(obs, deterministic=True)[0])
         param = next(loaded.q_net.parameters())
         assert float(loaded.policy.optimizer.state[param]["step"]) == run.model._n_updates
+
+
+def _members(path) -> dict[str, bytes]:
+    import zipfile
+
+    with zipfile.ZipFile(path) as archive:
+        return {name: archive.read(name) for name in ("policy.pth", "policy.optimizer.pth")}
+
+
+def test_a_packed_seed_s_zip_holds_that_seed_alone(tmp_path) -> None:
+    """The networks and the Adam state a packed seed saves are the bytes that seed saves when trained alone:
+    nothing of the other seeds travels with it (its tensors are its own, not views of the pack's)."""
+    seeds = [3, 5, 8]
+
+    def on_finish(position: int, run) -> None:
+        run.model.save(tmp_path / f"packed{position}.zip")
+
+    PackedPCDQN([_build(s) for s in seeds], make_minefield_vec_env(n_worlds=3, seed=seeds, **TASK)).learn(
+        60, on_finish=on_finish)
+    for position in (0, 2):
+        alone, _ = _alone(seeds[position], 60)
+        alone.save(tmp_path / f"alone{position}.zip")
+        packed, single = _members(tmp_path / f"packed{position}.zip"), _members(tmp_path / f"alone{position}.zip")
+        for name in packed:
+            assert packed[name] == single[name], name
 
 
 def test_a_diverging_seed_stops_alone() -> None:

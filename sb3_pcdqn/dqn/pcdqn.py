@@ -12,11 +12,22 @@ DQN on the same (flat) buffer layout:
   loss mean(w * Huber(delta)) with IS weights w, beta annealed linearly from ``beta_0`` to 1 over the
   run, priorities updated after every gradient step; off, uniform sampling with w = 1.
 
+- ``distributional`` (with ``n_quantiles``): the network outputs N quantiles per action and learns
+  them with QR-DQN's quantile Huber loss (Dabney et al. 2018; :class:`~sb3_pcdqn.dqn.heads.Quantiles`),
+  with the same double target (a* by mean value), prioritized replay (priority: each sample's loss)
+  and dueling (eq. 5 per quantile); acting is greedy on the mean.
+
 ``n_steps`` (SB3's n-step returns) combines with all of them: R is the n-step return and ``discount``
 is gamma^k for the k rewards it holds. A timeout is not terminal: it bootstraps, as in SB3.
 
 Exploration is epsilon-greedy per slot: each slot's action is random with probability epsilon (SB3's
 DQN draws one coin for the whole batch of slots), from a generator seeded with the model's seed.
+
+Training runs on :class:`~sb3_pcdqn.dqn.engine.Engine`, the learner core for S models, here with S = 1
+and bound to this model's own networks, optimizer state and replay buffer: SB3's ``learn`` loop calls
+it through ``_sample_action`` (act), ``_store_transition`` (store), ``train`` (train_round) and
+``_on_step`` (the target update). :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` attaches S models to one
+engine (:meth:`PCDQN.attach`) and drives it for all of them.
 
 ``learn`` can stop after a number of *trials* (world-episodes, counted from ``infos[i]["trial"]``) as
 well as timesteps; schedules (exploration, learning rate, beta) then run on the share of trials done.
@@ -24,8 +35,8 @@ well as timesteps; schedules (exploration, learning rate, beta) then run on the 
 
 from __future__ import annotations
 
-import contextlib
 import math
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -34,10 +45,10 @@ from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.utils import polyak_update
 
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer, sb3_n_step_warning_ignored
-from sb3_pcdqn.dqn.flat import FlatPolicies
-from sb3_pcdqn.dqn.functional import Batch, td_loss
+from sb3_pcdqn.dqn.engine import Engine, with_terminal_observations
 from sb3_pcdqn.dqn.policies import DuelingDQNPolicy
 from sb3_pcdqn.dqn.trials import Q_LIMIT, TrialBudgetMixin
 from sb3_pcdqn.errors import DivergenceError
@@ -71,6 +82,8 @@ class PCDQN(TrialBudgetMixin, DQN):
     :param alpha: priority exponent.
     :param beta_0: initial IS exponent, annealed to 1.
     :param prio_eps: added to |delta| in priorities.
+    :param distributional: learn N quantiles per action (QR-DQN) instead of Q-values.
+    :param n_quantiles: N, with ``distributional``.
     :param replay_buffer_class: defaults to :class:`PrioritizedReplayBuffer` (configured by the flags).
     :param replay_buffer_kwargs: extra keyword arguments of the buffer.
     :param stats_window_size: episodes in the rollout statistics.
@@ -109,6 +122,8 @@ class PCDQN(TrialBudgetMixin, DQN):
         alpha: float = 0.6,
         beta_0: float = 0.4,
         prio_eps: float = 1e-6,
+        distributional: bool = False,
+        n_quantiles: int = 50,
         replay_buffer_class: type[PrioritizedReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
@@ -121,6 +136,9 @@ class PCDQN(TrialBudgetMixin, DQN):
     ) -> None:
         if not 0.0 <= beta_0 <= 1.0:
             raise ValueError(f"beta_0 must be in [0, 1], got {beta_0!r}")
+        if isinstance(n_quantiles, bool) or int(n_quantiles) != n_quantiles or n_quantiles < 1:
+            raise ValueError(f"n_quantiles must be a positive integer, got {n_quantiles!r}")
+        self.distributional, self.n_quantiles = bool(distributional), int(n_quantiles)
         self.dueling, self.double_q, self.prioritized = bool(dueling), bool(double_q), bool(prioritized)
         self.alpha, self.beta_0, self.prio_eps = float(alpha), float(beta_0), float(prio_eps)
         self.beta = self.beta_0
@@ -159,117 +177,137 @@ class PCDQN(TrialBudgetMixin, DQN):
     def _setup_model(self) -> None:
         if isinstance(self.policy_class, type) and issubclass(self.policy_class, DuelingDQNPolicy):
             self.policy_kwargs.setdefault("dueling", self.dueling)
+            self.policy_kwargs.setdefault("distributional", self.distributional)
+            self.policy_kwargs.setdefault("n_quantiles", self.n_quantiles)
         elif self.dueling:
             raise ValueError(f"dueling=True needs a DuelingDQNPolicy, got policy {self.policy_class!r}")
+        elif self.distributional:
+            raise ValueError(f"distributional=True needs a DuelingDQNPolicy, got policy {self.policy_class!r}")
         if self.replay_buffer_class is None:
             self.replay_buffer_class = PrioritizedReplayBuffer
-        folds_n_steps = issubclass(self.replay_buffer_class, PrioritizedReplayBuffer)
-        if folds_n_steps:
-            self.replay_buffer_kwargs = {
-                "prioritized": self.prioritized, "alpha": self.alpha, "prio_eps": self.prio_eps,
-                "n_steps": self.n_steps, "gamma": self.gamma, **self.replay_buffer_kwargs,
-            }
-        with sb3_n_step_warning_ignored() if folds_n_steps else contextlib.nullcontext():
+        if not issubclass(self.replay_buffer_class, PrioritizedReplayBuffer):
+            raise ValueError(f"PCDQN needs a PrioritizedReplayBuffer (or a subclass), got {self.replay_buffer_class!r}")
+        self.replay_buffer_kwargs = {
+            "prioritized": self.prioritized, "alpha": self.alpha, "prio_eps": self.prio_eps,
+            "n_steps": self.n_steps, "gamma": self.gamma, **self.replay_buffer_kwargs,
+        }
+        with sb3_n_step_warning_ignored():
             super()._setup_model()
-        if isinstance(self.replay_buffer, PrioritizedReplayBuffer):
-            self.replay_buffer.seed(self.seed)
-        self._explore_rng = np.random.default_rng(self.seed)
+        self.replay_buffer.seed(self.seed)
+        #: the generator of the epsilon coins and random actions (seeded with the model's seed; not saved)
+        self.explore_rng = np.random.default_rng(self.seed)
+        self._engine: Engine | None = None
+        self._row = 0
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_explore_rng", "_flat"]
+        return [*super()._excluded_save_params(), "explore_rng", "_engine", "_row"]
 
-    # ------------------------------------------------------------------ learning
+    # ------------------------------------------------------------------ the engine
+    @property
+    def engine(self) -> Engine:
+        """The engine this model learns on: its own (S = 1, bound to its tensors; made on first use), or
+        the pack's it is attached to."""
+        if self._engine is None:
+            self._engine, self._row = Engine.of([self]), 0
+        return self._engine
+
+    @property
+    def row(self) -> int:
+        """This model's row in :attr:`engine`."""
+        return self._row
+
+    def attach(self, engine: Engine, row: int) -> None:
+        """Learn as row ``row`` of ``engine`` (a pack's) until :meth:`detach`."""
+        self._engine, self._row = engine, int(row)
+
+    def detach(self) -> None:
+        """Take this model's row of the engine it is attached to into its own tensors, and learn alone again."""
+        if self._engine is not None and self._engine.n_models > 1:
+            self._engine.export(self._row, self)
+        self._engine, self._row = None, 0
+
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         out = super()._setup_learn(*args, **kwargs)
-        previous = self.__dict__.get("_flat")
-        if previous is not None:
-            previous.sync_optimizer()  # the new binding reads Adam's step count from the optimizer's state
-        self._flat = FlatPolicies.bind([self.policy])  # every learn() rebinds: the modules may have been replaced
+        if self._engine is not None and self._engine.n_models == 1:
+            self._engine = None  # bind again: the buffer, the modules or the optimizer may have been replaced
         return out
-
-    def _flat_policy(self) -> FlatPolicies | None:
-        """The policy bound to flat buffers (bound on first use), or None where autograd trains it."""
-        if "_flat" not in self.__dict__:
-            self._flat = FlatPolicies.bind([self.policy])
-        return self._flat
 
     def set_parameters(self, *args: Any, **kwargs: Any) -> None:
         super().set_parameters(*args, **kwargs)
-        self.__dict__.pop("_flat", None)  # the optimizer's state was replaced: bind again on next use
+        self._engine = None  # the optimizer's state was replaced: bind again on next use
 
-    def get_parameters(self) -> dict[str, dict]:
-        flat = self.__dict__.get("_flat")
-        if flat is not None:
-            flat.sync_optimizer()
-        return super().get_parameters()
+    def load_replay_buffer(self, *args: Any, **kwargs: Any) -> None:
+        super().load_replay_buffer(*args, **kwargs)
+        self._engine = None
+
+    # ------------------------------------------------------------------ SB3's hooks, on the engine
+    def _sample_action(self, learning_starts: int, action_noise: Any = None,
+                       n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """The engine's actions for this model's slots (uniform during the warm-up, else epsilon-greedy)."""
+        engine, row = self.engine, self._row
+        flags = [False] * engine.n_models
+        flags[row] = self.num_timesteps < learning_starts
+        epsilons = [0.0] * engine.n_models
+        epsilons[row] = self.exploration_rate
+        assert isinstance(self._last_obs, np.ndarray), "PCDQN needs array observations"
+        action = engine.act(self._last_obs, [row], epsilons, flags)[row]
+        return action, action
+
+    def _store_transition(self, replay_buffer: Any, buffer_action: np.ndarray, new_obs: Any, reward: np.ndarray,
+                          dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """Store one VecEnv step through the engine (padding rows dropped, timeouts bootstrap)."""
+        if self._vec_normalize_env is not None:  # SB3's path normalizes and keeps the original observations
+            super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+            return
+        engine = self.engine
+        if engine.n_models > 1:
+            raise RuntimeError("a model attached to a pack is stepped by the pack")
+        assert isinstance(self._last_obs, np.ndarray), "PCDQN needs array observations"
+        next_obs = with_terminal_observations(new_obs, dones, infos)
+        engine.store([0], self._last_obs, next_obs, buffer_action, reward, dones, infos)
+        self._last_obs = new_obs
+        self._last_original_obs = new_obs
+
+    def _on_step(self) -> None:
+        """SB3's ``_on_step`` (target update every ``target_update_interval`` transitions, epsilon), with the
+        target update done by the engine on this model's row."""
+        self._n_calls += 1
+        if self._n_calls % max(self.target_update_interval // self.n_envs, 1) == 0:
+            self.engine.update_target([self._row])
+            polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+        self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        self.logger.record("rollout/exploration_rate", self.exploration_rate)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        """Gradient steps of eq. 3-5 (module docstring): :func:`~sb3_pcdqn.dqn.functional.gradient_step`
-        on the flat-bound policy, or the same loss (:func:`~sb3_pcdqn.dqn.functional.td_loss`) by autograd.
+        """Gradient steps of eq. 3-5 (module docstring) on the engine: :meth:`begin_training`,
+        :meth:`~sb3_pcdqn.dqn.engine.Engine.train_round`, :meth:`end_training`."""
+        engine, row = self.engine, self._row
+        lr, beta = np.zeros(engine.n_models), np.zeros(engine.n_models)
+        lr[row], beta[row] = self.begin_training()
+        result = engine.train_round([row], gradient_steps, batch_size, lr, beta)
+        self.end_training(gradient_steps, result.losses[row])
 
-        :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` runs the same steps (the methods below) for S seeds.
-        """
-        lr = np.array([self._start_training()])
-        flat = self._flat_policy()
-        losses: list[float] = []
-        for _ in range(gradient_steps):
-            batch, indices = self._sample(batch_size)
-            if flat is not None:
-                step = flat.step(Batch(*(t.unsqueeze(0) for t in batch)), lr, self.double_q, self.max_grad_norm)
-                value, td_error = float(step.loss.item()), step.td_error[0]
-            else:
-                value, td_error = self._autograd_step(batch)
-            self._finish_step(value, td_error, indices, losses)
-        self._finish_training(gradient_steps, losses)
-
-    def _start_training(self) -> float:
-        """Training mode, this round's learning rate (returned) and beta."""
+    def begin_training(self) -> tuple[float, float]:
+        """Training mode, this round's learning rate and beta (set and returned)."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         self.beta = self.beta_0 + (1.0 - self.beta_0) * (1.0 - self._current_progress_remaining)
-        return float(self.policy.optimizer.param_groups[0]["lr"])
+        return float(self.policy.optimizer.param_groups[0]["lr"]), self.beta
 
-    def _sample(self, batch_size: int) -> tuple[Batch, np.ndarray]:
-        """A minibatch (with IS weights for the current beta) and its buffer rows."""
-        data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, beta=self.beta)
-        return Batch(data.observations, data.actions, data.next_observations, data.rewards, data.dones,
-                     data.discounts, data.weights), data.indices
-
-    def _finish_step(self, loss: float, td_error: th.Tensor, indices: np.ndarray, losses: list[float]) -> None:
-        """Check a step's loss (:meth:`_check_loss`), then set the sampled rows' priorities."""
-        self._check_loss(loss, losses)
-        self.replay_buffer.update_priorities(indices, td_error.cpu().numpy())
-
-    def _check_loss(self, loss: float, losses: list[float]) -> None:
-        """Record a step's loss; :class:`DivergenceError` when it is beyond :data:`Q_LIMIT` or not finite."""
-        losses.append(loss)
-        if not loss <= Q_LIMIT:  # NaN fails this too
-            what = "non-finite loss" if not math.isfinite(loss) else f"loss beyond {Q_LIMIT:g}"
-            raise DivergenceError(
-                f"{what} ({loss:.3g}) at gradient step {self._n_updates + len(losses)} "
-                f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
-            )
-
-    def _finish_training(self, gradient_steps: int, losses: list[float]) -> None:
+    def end_training(self, gradient_steps: int, losses: Sequence[float]) -> None:
+        """Count and log a round's steps; :class:`DivergenceError` if a loss is beyond :data:`Q_LIMIT` or
+        not finite (the engine stops a row at such a loss, and does not apply that step)."""
+        for i, loss in enumerate(losses):
+            if not loss <= Q_LIMIT:  # NaN fails this too
+                what = "non-finite loss" if not math.isfinite(loss) else f"loss beyond {Q_LIMIT:g}"
+                raise DivergenceError(
+                    f"{what} ({loss:.3g}) at gradient step {self._n_updates + i + 1} "
+                    f"(timestep {self.num_timesteps}): the Q-network diverged; lower the learning rate"
+                )
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", sum(losses) / len(losses))
         self.logger.record("train/beta", self.beta)
-
-    def _autograd_step(self, batch: Batch) -> tuple[float, th.Tensor]:
-        """The step for policies :class:`FlatPolicies` does not bind: the same loss, autograd and the optimizer."""
-        with th.no_grad():
-            next_target = self.q_net_target(batch.next_observations)
-            next_online = self.q_net(batch.next_observations) if self.double_q else None
-        current = self.q_net(batch.observations).gather(1, batch.actions.long())
-        loss, td_error, _ = td_loss(current, next_target, next_online, batch)
-        value = float(loss.item())
-        if value <= Q_LIMIT:
-            self.policy.optimizer.zero_grad()
-            loss.backward()
-            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-            self.policy.optimizer.step()
-        return value, td_error.detach().reshape(-1)
 
     def predict(
         self,
@@ -280,53 +318,42 @@ class PCDQN(TrialBudgetMixin, DQN):
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """Greedy actions, each replaced by a random one with probability epsilon unless deterministic.
 
-        The network is not evaluated when every row explores.
+        A batch of observations (n, *obs_shape) goes through the engine's stacked pass (the network is
+        not evaluated when every row explores); anything else through the policy.
         """
-        fast = not deterministic and self._flat_bound(observation)
-        if not fast and (deterministic or self.exploration_rate <= 0.0):
+        alone = self._engine is None or self._engine.n_models == 1
+        if (not deterministic and alone and isinstance(observation, np.ndarray) and observation.ndim >= 2
+                and tuple(observation.shape[1:]) == tuple(self.observation_space.shape or ())):
+            return self.engine.act(observation, [0], [self.exploration_rate], [False])[0], state
+        if deterministic or self.exploration_rate <= 0.0:
             return self.policy.predict(observation, state, episode_start, deterministic)
-        assert isinstance(self.action_space, spaces.Discrete)
-        vectorized = fast or self.policy.is_vectorized_observation(observation)
-        first = next(iter(observation.values())) if isinstance(observation, dict) else observation
-        rows = len(first) if vectorized else 1
-        explore, randoms = self._explore_draws(rows)
-        if randoms is not None and len(randoms) == rows:
-            return (randoms if vectorized else randoms.reshape(())), state
-        if fast:
-            assert isinstance(observation, np.ndarray)
-            action = self._greedy(observation)
-            if randoms is not None:
-                action[explore] = randoms
-            return action, state
         action, state = self.policy.predict(observation, state, episode_start, deterministic)
-        if randoms is not None:
-            flat = np.array(action).reshape(-1)
-            flat[explore] = randoms
-            action = flat.reshape(np.shape(action))
-        return action, state
+        flat = np.array(action).reshape(-1)
+        explore = self.explore_rng.random(len(flat)) < self.exploration_rate
+        if explore.any():
+            assert isinstance(self.action_space, spaces.Discrete)
+            flat[explore] = self.explore_rng.integers(0, int(self.action_space.n), size=int(explore.sum()))
+        return flat.reshape(np.shape(action)), state
 
-    def _explore_draws(self, rows: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """Which of ``rows`` explore (probability epsilon each) and their random actions (None: none explores).
+    # ------------------------------------------------------------------ a pack's per-seed bookkeeping
+    def begin_pack(self, total_trials: int, tb_log_name: str) -> None:
+        """What ``learn(total_trials=...)`` sets up before its first step, for a pack that steps this model."""
+        self._begin_trial_budget(total_trials, tb_log_name)
 
-        Nothing is drawn at epsilon 0; the random actions are drawn only when some row explores.
-        """
-        assert isinstance(self.action_space, spaces.Discrete)
-        if self.exploration_rate <= 0.0:
-            return np.zeros(rows, dtype=bool), None
-        explore = self._explore_rng.random(rows) < self.exploration_rate
-        n_explore = int(np.count_nonzero(explore))
-        if not n_explore:
-            return explore, None
-        return explore, self._explore_rng.integers(0, int(self.action_space.n), size=n_explore)
-
-    def _flat_bound(self, observation: Any) -> bool:
-        """Whether ``observation`` is a (n, obs_dim) array that :meth:`_greedy` can read."""
-        flat = self.__dict__.get("_flat")
-        return (flat is not None and isinstance(observation, np.ndarray) and observation.ndim == 2
-                and observation.shape[1] == flat.layout.sizes[0])
-
-    def _greedy(self, observation: np.ndarray) -> np.ndarray:
-        """argmax_a Q(s, a) of every row through the flat-bound network (:func:`~.functional.q_values`)."""
-        flat = self._flat
-        assert flat is not None
-        return flat.greedy(observation)[0]  # the stacked pass a pack runs, so a pack's actions are these
+    def after_pack_step(self, new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> bool:
+        """This model's share of a pack's VecEnv step, as ``learn`` does it after each step (SB3's
+        ``collect_rollouts``: the trial budget's stop check, episode statistics, progress, ``_on_step``,
+        a log dump every 4 episodes). False: the budget was reached before this step (nothing stored)."""
+        self.num_timesteps += len(dones)
+        if self._total_trials is not None and self.trials_done >= self._total_trials:
+            return False
+        self._update_info_buffer(infos, dones)
+        self._last_obs = new_obs
+        self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+        self._on_step()
+        for done in dones:
+            if done:
+                self._episode_num += 1
+                if self._episode_num % 4 == 0:  # learn()'s default log_interval
+                    self.dump_logs()
+        return True

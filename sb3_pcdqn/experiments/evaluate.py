@@ -16,7 +16,8 @@ env        the minefield knobs, as given to :func:`sb3_pcdqn.make_minefield_vec_
 algo       the learner's kwargs (checked as a grid file's ``algo``); the network is built from the
            learner's network keys (:meth:`~sb3_pcdqn.experiments.learners.Learner.network_kwargs`:
            ``net_arch`` for all, default ``[256]``; ``dueling`` (default True) and ``dueling_net_arch``
-           (default ``[]``) for pcdqn; ``n_quantiles`` (default 50) for qrdqn), each also read from
+           (default ``[]``), ``distributional`` (default False) and ``n_quantiles`` (default 50) for pcdqn;
+           ``n_quantiles`` (default 50) for qrdqn), each also read from
            ``algo.policy_kwargs``
 train      ``trials``, ``interval``, ``n_worlds`` (the evaluation's default number of worlds)
 name, ...  ``name``, ``run_id``, ``cell``, ``seed``: not used here
@@ -152,7 +153,7 @@ def _check_capacity(saved: SavedModel, zip_path: Path) -> None:
     widths = [task.obs_dim, *kwargs["net_arch"]]
     if kwargs.get("dueling"):
         widths += kwargs["dueling_net_arch"]
-    widths.append(task.n_actions * kwargs.get("n_quantiles", 1))
+    widths.append(task.n_actions * _quantiles(kwargs))
     needed = sum(a * b for a, b in zip(widths, widths[1:]))
     storages = {}
     for v in saved.state.values():
@@ -202,14 +203,21 @@ def _network_cost(task: MinefieldConfig, kwargs: Mapping[str, Any]) -> tuple[int
     the config describes (the online network: trunk, then the Q head, the fused dueling head, or both
     dueling streams)."""
     trunk = [task.obs_dim, *kwargs["net_arch"]]
-    out = task.n_actions * kwargs.get("n_quantiles", 1)
+    quantiles = _quantiles(kwargs)
+    out = task.n_actions * quantiles
     heads = [[trunk[-1], out]]
     if kwargs.get("dueling") and kwargs.get("dueling_net_arch"):
-        heads = [[trunk[-1], *kwargs["dueling_net_arch"], out], [trunk[-1], *kwargs["dueling_net_arch"], 1]]
+        heads = [[trunk[-1], *kwargs["dueling_net_arch"], out], [trunk[-1], *kwargs["dueling_net_arch"], quantiles]]
     elif kwargs.get("dueling"):
-        heads = [[trunk[-1], 1 + out]]
+        heads = [[trunk[-1], out + quantiles]]
     macs = sum(a * b for chain in (trunk, *heads) for a, b in zip(chain, chain[1:]))
     return macs, max(w for chain in (trunk, *heads) for w in chain)
+
+
+def _quantiles(kwargs: Mapping[str, Any]) -> int:
+    """Outputs per action of the configured network: ``n_quantiles`` for a distributional one (qrdqn, or
+    pcdqn with ``distributional``), else 1."""
+    return int(kwargs.get("n_quantiles", 1)) if kwargs.get("distributional", "n_quantiles" in kwargs) else 1
 
 
 def _check_n_worlds(n_worlds: Any, saved: SavedModel) -> int:
@@ -232,9 +240,12 @@ def _check_n_worlds(n_worlds: Any, saved: SavedModel) -> int:
             f"senses ({MAX_STEP_SENSE}); pass fewer worlds (n_worlds), or is the config damaged?", saved.source, "env")
     macs, widest = _network_cost(task, saved.network)
     if slots * macs > MAX_STEP_MACS or slots * widest > MAX_STEP_UNITS:
+        sizes = {k: v for k, v in saved.network.items() if k in ("net_arch", "dueling_net_arch", "n_quantiles")}
+        if _quantiles(saved.network) == 1:
+            sizes.pop("n_quantiles", None)
         raise ConfigError(
             f"one step of {slots} agents ({n_worlds} worlds of {task.n_agents}) through the {saved.config['learner']} "
-            f"network {show(saved.network)} takes {slots * macs} multiply-adds and a layer of {slots * widest} "
+            f"network {show(sizes)} takes {slots * macs} multiply-adds and a layer of {slots * widest} "
             f"numbers, more than an evaluation computes ({MAX_STEP_MACS} multiply-adds, {MAX_STEP_UNITS} numbers); "
             "pass fewer worlds (n_worlds), or is the config damaged?", saved.source, "algo")
     return n_worlds

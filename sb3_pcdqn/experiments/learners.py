@@ -57,6 +57,7 @@ DQN_KEYS: dict[str, Check] = {
     "net_arch": layers(),
 }
 N_STEPS: dict[str, Check] = {"n_steps": integer(1, 1000)}
+N_QUANTILES: dict[str, Check] = {"n_quantiles": integer(1, 1000)}
 
 # keys the builder sets itself: a grid file cannot set them, and PCDQN's defaults for them are not shared
 _BUILDER_KEYS = ("self", "policy", "env", "seed", "policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
@@ -136,8 +137,10 @@ LEARNERS: dict[str, Learner] = {
             policy="sb3_pcdqn.dqn.policies:DuelingDQNPolicy",
             keys={**DQN_KEYS, **N_STEPS, "dueling": boolean(), "double_q": boolean(), "prioritized": boolean(),
                   "alpha": real(0.0, math.inf), "beta_0": real(0.0, 1.0),
-                  "prio_eps": real(0.0, math.inf, open_low=True), "dueling_net_arch": layers()},
-            network={"net_arch": list(DEFAULT_NET_ARCH), "dueling": True, "dueling_net_arch": []},
+                  "prio_eps": real(0.0, math.inf, open_low=True), "dueling_net_arch": layers(),
+                  "distributional": boolean(), **N_QUANTILES},
+            network={"net_arch": list(DEFAULT_NET_ARCH), "dueling": True, "dueling_net_arch": [],
+                     "distributional": False, "n_quantiles": 50},
             policy_keys=("net_arch", "dueling_net_arch"),
             weights=r"q_net(_target)?\.q_net\.(trunk|q|value|advantage)",
             description="a pcdqn network",
@@ -158,7 +161,7 @@ LEARNERS: dict[str, Learner] = {
             name="qrdqn",
             algorithm="sb3_pcdqn.baselines.qrdqn:TrialQRDQN",
             policy="sb3_contrib.qrdqn.policies:QRDQNPolicy",
-            keys={**DQN_KEYS, "n_quantiles": integer(1, 1000)},
+            keys={**DQN_KEYS, **N_QUANTILES},
             network={"net_arch": list(DEFAULT_NET_ARCH), "n_quantiles": 50},
             policy_keys=("net_arch", "n_quantiles"),
             weights=r"quantile_net(_target)?\.",

@@ -165,10 +165,9 @@ def _write_outputs(run: RunConfig, run_dir: Path, model: BaseAlgorithm, recorded
 def pack_key(run: RunConfig) -> tuple[str, str] | None:
     """Runs with the same key train together in one process (:func:`run_pack`); None: this run trains alone.
 
-    The key is the run with its seed and id left out, for learners that pack (``Learner.packs``) with
-    the network the packed step covers (no ``dueling_net_arch`` stream layers).
+    The key is the run with its seed and id left out, for learners that pack (``Learner.packs``).
     """
-    if not LEARNERS[run.learner].packs or run.algo.get("dueling_net_arch"):
+    if not LEARNERS[run.learner].packs:
         return None
     data = run.to_dict()
     del data["seed"], data["run_id"]

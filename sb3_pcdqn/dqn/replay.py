@@ -1,11 +1,12 @@
-"""The replay buffers of a pack of seeds with their storage shared: sampling and priority updates for
-all seeds in a few array operations, each seed's numbers exactly those of its own buffer.
+"""The replay buffers of S models with their storage shared: storing, sampling and priority updates for
+all of them in a few array operations, each model's numbers exactly those of its own buffer.
 
-:class:`PackedReplay` moves the arrays of S :class:`~sb3_pcdqn.dqn.buffers.PrioritizedReplayBuffer`
+:class:`StackedReplay` is the replay side of :class:`~sb3_pcdqn.dqn.engine.Engine`, for one model
+(S = 1) as for a pack of seeds. It moves the arrays of S :class:`~sb3_pcdqn.dqn.buffers.PrioritizedReplayBuffer`
 objects (observations, actions, rewards, ..., the sum trees' nodes) into (S, ...) arrays and leaves
 each buffer a view of its row, so every buffer still works alone (``add``, ``sample``, saving). Its
-:meth:`~PackedReplay.sample` draws from each seed's own generator, in the order the buffer's
-``sample`` draws, and computes the same indices, weights and rows; :meth:`~PackedReplay.update_priorities`
+:meth:`~StackedReplay.sample` draws from each seed's own generator, in the order the buffer's
+``sample`` draws, and computes the same indices, weights and rows; :meth:`~StackedReplay.update_priorities`
 writes what each buffer's ``update_priorities`` writes. The sum-tree search and update are the
 buffer's (:class:`~sb3_pcdqn.dqn.buffers.SumTree`), run on all trees at once with each tree's nodes
 at its own offset.
@@ -19,13 +20,17 @@ import numpy as np
 import torch as th
 
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
-from sb3_pcdqn.dqn.functional import Batch
+from sb3_pcdqn.dqn.heads import Batch
 
 _ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "discounts", "timeouts")
 
 
-class PackedReplay:
-    """S buffers of one configuration (capacity, spaces, prioritized, alpha, prio_eps) with shared storage."""
+class StackedReplay:
+    """S buffers of one configuration (capacity, spaces, prioritized, alpha, prio_eps) with shared storage.
+
+    With one buffer (S = 1) nothing is moved: every call is the buffer's own (``add``, ``sample``,
+    ``update_priorities``), whose results the S > 1 code reproduces bit for bit.
+    """
 
     def __init__(self, buffers: Sequence[PrioritizedReplayBuffer]) -> None:
         first = buffers[0]
@@ -33,9 +38,12 @@ class PackedReplay:
         for buffer in buffers:
             if (buffer.buffer_size, buffer.obs_shape, buffer.prioritized, buffer.alpha, buffer.prio_eps,
                     buffer.device) != shape:
-                raise ValueError("packed replay buffers need the same capacity, spaces and priority settings")
+                raise ValueError("stacked replay buffers need the same capacity, spaces and priority settings")
         self.buffers = list(buffers)
         self.device = first.device
+        self.single = first if len(buffers) == 1 else None
+        if self.single is not None:
+            return
         self.arrays = {}
         for name in _ARRAYS:  # zeros are mapped lazily; only the rows a buffer holds are copied
             shape, dtype = getattr(first, name).shape, getattr(first, name).dtype
@@ -58,14 +66,14 @@ class PackedReplay:
 
     def store(self, rows: Sequence[int], obs: np.ndarray, next_obs: np.ndarray, actions: np.ndarray,
               rewards: np.ndarray, dones: np.ndarray, infos: Sequence[dict]) -> None:
-        """One VecEnv step of the pack, stored as each buffer's ``add`` stores its seed's slots.
+        """One VecEnv step of the S models, stored as each buffer's ``add`` stores its seed's slots.
 
         ``obs`` ... ``infos`` cover all S x n slots (seed s: slots ``s * n .. s * n + n - 1``), and
         ``next_obs`` already holds each done slot's terminal observation (as SB3's ``_store_transition``
         passes it); only the seeds ``rows`` store. Padding slots are dropped and a timeout is not terminal.
         """
         first = self.buffers[0]
-        if first.n_steps != 1:  # n-step folding keeps per-slot queues: each buffer folds its own
+        if self.single is not None or first.n_steps != 1:  # one buffer, or n-step queues: each buffer adds its own
             n = first.n_envs
             for r in rows:
                 part = slice(r * n, (r + 1) * n)
@@ -123,6 +131,13 @@ class PackedReplay:
         """Minibatches of the buffers ``rows`` (beta ``betas[i]`` for ``rows[i]``): a Batch of (len(rows), B, ...)
         tensors and the (len(rows), B) buffer indices, as each buffer's ``sample`` gives them."""
         rows = list(rows)
+        if self.single is not None:
+            data = self.single.sample(batch_size, beta=float(betas[0])) if rows else None
+            if data is None:
+                raise ValueError("sample needs at least one row")
+            return Batch(*(t.unsqueeze(0) for t in (data.observations, data.actions, data.next_observations,
+                                                    data.rewards, data.dones, data.discounts, data.weights))), \
+                data.indices[None, :]
         sizes = np.array([self.buffers[r].size() for r in rows], dtype=np.int64)
         if (sizes == 0).any():
             raise ValueError("cannot sample from an empty replay buffer")
@@ -197,9 +212,13 @@ class PackedReplay:
 
     def update_priorities(self, rows: Sequence[int], indices: np.ndarray, td_errors: np.ndarray) -> None:
         """Each buffer's ``update_priorities`` for its row of ``indices`` and ``td_errors`` ((len(rows), B))."""
+        rows = list(rows)
+        if self.single is not None:
+            if rows:
+                self.single.update_priorities(indices[0], td_errors[0])
+            return
         if self.trees is None:
             return
-        rows = list(rows)
         td = np.abs(np.asarray(td_errors, dtype=np.float64))
         if not np.isfinite(td).all():  # the buffer's own error, for the first buffer that has one
             i = int(np.flatnonzero(~np.isfinite(td).all(axis=1))[0])
