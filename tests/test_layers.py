@@ -138,3 +138,57 @@ def test_the_algorithm_package_does_not_import_baselines_or_experiments():
             for module, _, line in _imports(name, path, everything=True):
                 assert not module.startswith(("sb3_contrib", "sb3_pcdqn.experiments", "sb3_pcdqn.baselines",
                                               "sb3_pcdqn.cli")), f"{name}:{line} imports {module}"
+
+
+# --------------------------------------------------------------------- other objects' private attributes
+REPO = PACKAGE.parent
+#: every read or write of another object's underscore attribute (``obj._x``, ``obj`` not ``self``, ``cls`` or
+#: ``super()``) outside ``sb3_pcdqn/dqn``, by file and expression, with the reason it is there
+PRIVATE_ATTRIBUTES_ALLOWED = {
+    ("sb3_pcdqn/experiments/storage.py", "study._storage"):
+        "Optuna (checked with 4.x) has no public way to fail and requeue another process's RUNNING trial; "
+        "its storage's heartbeat callback does it",
+    ("sb3_pcdqn/experiments/storage.py", "trial._trial_id"):
+        "the storage calls of that requeue take Optuna's internal trial id, which FrozenTrial keeps private",
+    ("benchmarks/train.py", "model._n_updates"):
+        "SB3's DQN counts its gradient steps only in the private _n_updates (the benchmark reports them)",
+}
+
+
+def _private_attributes(base: Path, root: Path = REPO) -> list[tuple[str, int, str]]:
+    """(file relative to ``root``, line, expression) of every ``obj._x`` under ``base`` where ``obj`` is not
+    ``self``, ``cls`` or ``super()``."""
+    found = []
+    for path in sorted(base.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (isinstance(node, ast.Attribute) and node.attr.startswith("_")):
+                continue
+            if node.attr.startswith("__") and node.attr.endswith("__"):
+                continue
+            owner = node.value
+            if isinstance(owner, ast.Name) and owner.id in ("self", "cls"):
+                continue
+            if isinstance(owner, ast.Call) and isinstance(owner.func, ast.Name) and owner.func.id == "super":
+                continue
+            found.append((path.relative_to(root).as_posix(), node.lineno, ast.unparse(node)))
+    return found
+
+
+def test_the_private_attribute_finder_finds_them(tmp_path):
+    (tmp_path / "m.py").write_text("class A:\n    def f(self, o):\n        self._a = o._b\n        super()._c()\n"
+                                   "        return cls._d, o.__dict__, th._fused_adam_\n", encoding="utf-8")
+    assert [e for _, _, e in _private_attributes(tmp_path, tmp_path)] == ["o._b", "th._fused_adam_"]
+
+
+def test_the_learner_reads_no_other_object_s_private_attributes():
+    found = [f"{file}:{line}: {expr}" for file, line, expr in _private_attributes(PACKAGE / "dqn")]
+    assert not found, "\n".join(found)
+
+
+def test_every_other_private_attribute_read_is_listed_with_its_reason():
+    found = _private_attributes(PACKAGE) + _private_attributes(REPO / "benchmarks")
+    unlisted = [f"{file}:{line}: {expr}" for file, line, expr in found
+                if not file.startswith("sb3_pcdqn/dqn/") and (file, expr) not in PRIVATE_ATTRIBUTES_ALLOWED]
+    assert not unlisted, "\n".join(unlisted)
+    stale = set(PRIVATE_ATTRIBUTES_ALLOWED) - {(file, expr) for file, _, expr in found}
+    assert not stale, f"listed but no longer there: {sorted(stale)}"

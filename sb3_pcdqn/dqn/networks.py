@@ -158,7 +158,7 @@ class MLPKernel:
                 th.sum(g, dim=2, out=grads[2 * i + 1])
                 if i:
                     g = th.bmm(columns[2 * i].transpose(1, 2), g)
-                    g.masked_fill_(inputs[i] == 0, 0.0)  # ReLU: no gradient where the unit was off
+                    g.mul_(th.sign(inputs[i]))  # ReLU: no gradient where the unit was off (h >= 0: sign is the mask)
 
 
 class _Outputs(nn.Module):
