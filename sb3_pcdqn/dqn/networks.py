@@ -93,6 +93,17 @@ class MLPKernel:
         self.layout = layout
         self.mixer = eq5_mixer(layout.n_actions).to(device) if layout.dueling else None
         self._columns: dict[tuple[int, ...], list[th.Tensor]] = {}
+        self._mixers: dict[tuple[int, bool], th.Tensor] = {}
+
+    def _mixer(self, S: int, transpose: bool) -> th.Tensor:
+        """M^T (``transpose``) or M repeated for S models, (S, ., .) contiguous (made once per S): a batched
+        product with it is one kernel, where broadcasting M against (S, ., .) costs an expand and a reshape."""
+        key = (S, transpose)
+        if key not in self._mixers:
+            assert self.mixer is not None
+            matrix = self.mixer.T if transpose else self.mixer
+            self._mixers[key] = matrix.expand(S, *matrix.shape).contiguous()
+        return self._mixers[key]
 
     def _params(self, params: Sequence[th.Tensor]) -> list[th.Tensor]:
         """The parameters with each bias as a (S, out, 1) column (views, made once per parameter list)."""
@@ -119,7 +130,7 @@ class MLPKernel:
         S, _, B = h.shape
         L = self.layout
         if self.mixer is not None:  # rows (V, A_1..A_A) x N quantiles: Q = M^T (V, A) per quantile
-            h = th.matmul(self.mixer.T, h.reshape(S, L.n_actions + 1, L.n_quantiles * B))
+            h = th.bmm(self._mixer(S, True), h.reshape(S, L.n_actions + 1, L.n_quantiles * B))
         if not L.distributional:
             return h.reshape(S, L.n_actions, B).transpose(1, 2)
         return h.reshape(S, L.n_actions, L.n_quantiles, B).permute(0, 3, 1, 2)
@@ -131,7 +142,7 @@ class MLPKernel:
         g = grad_out.permute(0, 2, 3, 1) if L.distributional else grad_out.transpose(1, 2)  # (S, A, [N,] B)
         g = g.reshape(S, L.n_actions, L.n_quantiles * B)
         if self.mixer is not None:
-            g = th.matmul(self.mixer, g)
+            g = th.bmm(self._mixer(S, False), g)
         return g.reshape(S, -1, B)
 
     def forward(self, params: Sequence[th.Tensor], x: th.Tensor) -> th.Tensor:
