@@ -13,7 +13,9 @@ Cases: K = 1 (the paper's setup, 4 slots; the headline) and K = 64 (256 slots).
 
 Two more rows (benchmarks/_train_parts.py): ``PackedPCDQN`` training 10 seeds of the headline task
 together against one seed's ``PCDQN.learn`` (``packed_vs_single``, total timesteps/s of the pack over
-one seed's), and the breakdown of one VecEnv step of the headline run into its parts, in microseconds.
+one seed's), the breakdown of one VecEnv step of the headline run into its parts, in microseconds, and
+one gradient step of 10 packed seeds per seed beside its floor (the multiply-adds it must do at this
+machine's matrix-product rate).
 """
 
 from __future__ import annotations
@@ -26,7 +28,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from benchmarks._common import Declaration, Target, alternate, distribution_versions, markdown_table, print_table
-from benchmarks._train_parts import DEFAULT_PACK_TRIALS, PARTS, packed_case, step_breakdown
+from benchmarks._train_parts import (
+    DEFAULT_PACK_TRIALS,
+    PACK_SEEDS,
+    PARTS,
+    packed_case,
+    packed_step_floor,
+    step_breakdown,
+)
 
 TASK: dict[str, Any] = {"n_agents": 4, "size": 16, "n_mines": 15}
 NET_ARCH = [256]
@@ -175,6 +184,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     algo = {**settings, **FLAGS_ON, "net_arch": list(NET_ARCH)}
     packed = packed_case(TASK, algo, args.pack_trials, args.repeats)
     breakdown = step_breakdown(TASK, algo, args.timesteps, args.repeats)
+    floor = packed_step_floor(TASK, algo, PACK_SEEDS, args.repeats)
     head = cases[0]
     print(
         f"training throughput, timesteps/s of learn() (median of {args.repeats} alternating runs each, "
@@ -194,6 +204,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print()
     print("one VecEnv step of the K=1 run (one gradient step), microseconds per part (median of repeats):")
     print_table([breakdown])
+    print()
+    print(f"one gradient step of {floor['seeds']} packed seeds, per seed, against the multiply-adds it must do at "
+          "this machine's rate on one 512 x 512 matrix product (the floor):")
+    print_table([floor])
     return {
         "pcdqn_steps_per_s": head["pcdqn_steps_per_s"],
         "sb3_dqn_steps_per_s": head["sb3_dqn_steps_per_s"],
@@ -201,6 +215,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "packed_vs_single": packed["packed_vs_single"],
         "packed": packed,
         "breakdown": breakdown,
+        "floor": floor,
         "n_worlds": head["worlds"],
         "n_agents": head["agents"],
         "timesteps": args.timesteps,
@@ -248,6 +263,18 @@ def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[st
             "",
             markdown_table([b], (*PARTS, "other", "step")),
         ]
+    if "floor" in r:
+        f = r["floor"]
+        extra += [
+            "",
+            f"One gradient step of {f['seeds']} packed seeds (`Engine.train_round`, batch {f['batch']}) takes "
+            f"**{f['step_per_seed_us']:,.0f} us per seed**; the {f['multiply_adds']:,} multiply-adds it must do "
+            f"(forward over s and s', the target pass, the backward) take {f['floor_us']:,.0f} us at the "
+            f"{f['gmacs_per_s']:.1f} G multiply-adds/s this machine's torch reaches on one 512 x 512 product: "
+            f"the step is {f['step_vs_floor']:.1f}x its floor.",
+            "",
+            markdown_table([f], tuple(f)),
+        ]
     return [
         f"Headline: **{r['pcdqn_steps_per_s']:,.0f} timesteps/s**, **{r['vs_sb3_dqn']:.2f}x** SB3's DQN "
         f"({r['sb3_dqn_steps_per_s']:,.0f}) at {r['n_worlds']} world x {r['n_agents']} agents; median of "
@@ -275,8 +302,9 @@ def _explain_packed(result: dict[str, Any]) -> str:
     """What a pack still pays per seed."""
     return (
         "A pack pays once per step for the env, the greedy pass and the gradient step's calls, but the"
-        " matrix products of that step grow with the seeds, and every seed still runs its own Python"
-        " bookkeeping each step (exploration draws, episode statistics, schedules, loss checks)."
+        " matrix products of that step grow with the seeds (the floor row), and every seed still runs its"
+        " own Python bookkeeping each step (PCDQN.after_pack_step: exploration draws, episode statistics,"
+        " schedules, loss checks)."
     )
 
 
