@@ -158,7 +158,7 @@ def test_stacked_adam_is_torch_s_fused_adam_bit_for_bit() -> None:
         for buffer, grad, p in zip(stack.grads, grads, twin.parameters()):
             buffer[0].copy_(grad)
             p.grad = grad.clone()
-        stack.adam.step(np.array([3e-3]), [0])
+        stack.optimizer.step(np.array([3e-3]), [0])
         optimizer.step()
     for a, b in zip(net.parameters(), twin.parameters()):
         assert th.equal(a, b)
@@ -167,8 +167,8 @@ def test_stacked_adam_is_torch_s_fused_adam_bit_for_bit() -> None:
 # ------------------------------------------------------------------------------------- the binding
 def _model(**kwargs) -> PCDQN:
     env = make_minefield_vec_env(n_worlds=1, seed=0, size=8, n_agents=2, n_mines=3)
-    return PCDQN("MlpPolicy", env, learning_starts=50, batch_size=16, seed=0, policy_kwargs={"net_arch": [16]},
-                 **kwargs)
+    kwargs.setdefault("policy_kwargs", {"net_arch": [16]})
+    return PCDQN("MlpPolicy", env, learning_starts=50, batch_size=16, seed=0, **kwargs)
 
 
 def test_one_model_s_engine_is_its_own_tensors() -> None:
@@ -233,3 +233,21 @@ def test_a_distributional_pcdqn_learns_and_saves(tmp_path, kwargs) -> None:
     assert loaded.distributional and loaded.q_net.n_quantiles == 7
     obs = np.zeros((4, 32), dtype=np.float32)
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_another_optimizer_steps_the_policy_itself() -> None:
+    """An optimizer the stacked Adam does not run (SGD here) is the policy's own: one step of plain SGD
+    moves every parameter by -lr * its gradient, and no Adam state appears."""
+    model = _model(learning_rate=0.5, max_grad_norm=1e9,
+                   policy_kwargs={"net_arch": [16], "optimizer_class": th.optim.SGD})
+    model.learn(total_timesteps=60)  # past learning_starts: a few steps
+    before = [p.detach().clone() for p in model.q_net.parameters()]
+    engine = model.engine
+    model.train(gradient_steps=1, batch_size=16)
+    grads = [g[0] for g in engine.stack.grads]
+    for old, new, grad in zip(before, model.q_net.parameters(), grads):
+        th.testing.assert_close(new.detach(), old - 0.5 * grad)
+    assert not any(model.policy.optimizer.state.values())
+    packed_error = pytest.raises(ValueError, match="Adam")
+    with packed_error:
+        Engine.of([model, _model(policy_kwargs={"net_arch": [16], "optimizer_class": th.optim.SGD})])

@@ -23,9 +23,11 @@ gamma^k. The learner's target is ``R + discount * (1 - done) * Q(next)``.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
+from functools import lru_cache
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -64,9 +66,13 @@ class SumTree:
     Heap layout: node k has children 2k and 2k + 1; leaf i is node ``leaf0 + i`` where ``leaf0`` is
     the smallest power of two >= capacity. Only the levels from the leaves up to the *top level*
     (nodes ``top .. 2 top - 1``, at most 8192 of them) are kept: a search starts with one binary search
-    over the top level's running sum, then walks down the remaining levels, so the batch is searched
-    in about ``log2(leaf0 / top) + 3`` array operations. Parents are recomputed from their children
-    on every update (never adjusted by differences), so sums do not drift.
+    over the top level's running sum, then walks down the ``levels_below_top = log2(leaf0 / top)``
+    remaining levels, six array operations a level for the whole batch (an update too). Parents are
+    recomputed from their children on every update (never adjusted by differences), so sums do not drift.
+
+    The running sum over the top level (``_prefix``) is rebuilt lazily, after an update, always into the
+    same array; code that writes ``nodes`` itself sets ``_prefix = None`` (or hands the tree a running sum
+    of its own, which the tree never writes).
     """
 
     TOP_LEVEL_MAX = 8192
@@ -81,10 +87,26 @@ class SumTree:
         self.levels_below_top = (self.leaf0 // self.top).bit_length() - 1
         self.nodes = np.zeros(2 * self.leaf0, dtype=np.float64)
         self._prefix: np.ndarray | None = None  # running sum over the top level, rebuilt lazily
+        self._prefix_out: np.ndarray | None = None  # the array it is rebuilt into, allocated once
 
     def _top_prefix(self) -> np.ndarray:
+        """The running sum over the top level, ``np.cumsum(nodes[top : 2 * top])``: element k is top node
+        0 + ... + top node k, added left to right in float64.
+
+        Over more than 4096 top nodes it is computed by torch's CPU ``cumsum``, which adds in the same order
+        in a float64 accumulator (the same numbers: ``tests/test_buffer_exact.py`` pins them) about three
+        times faster; below that, numpy's call costs less than torch's.
+        """
         if self._prefix is None:
-            self._prefix = np.cumsum(self.nodes[self.top : 2 * self.top])
+            out = getattr(self, "_prefix_out", None)  # absent from trees pickled before it existed
+            if out is None:
+                out = self._prefix_out = np.empty(self.top, dtype=np.float64)
+            top_level = self.nodes[self.top : 2 * self.top]
+            if self.top > _TORCH_CUMSUM_FROM:
+                th.cumsum(th.from_numpy(top_level), 0, out=th.from_numpy(out))
+            else:
+                np.add.accumulate(top_level, out=out)  # what np.cumsum calls
+            self._prefix = out
         return self._prefix
 
     @property
@@ -93,16 +115,25 @@ class SumTree:
         return float(self._top_prefix()[-1])
 
     def get(self, indices: np.ndarray) -> np.ndarray:
+        """The priorities of leaves ``indices``."""
         return self.nodes[self.leaf0 + np.asarray(indices)]
 
     def update(self, indices: np.ndarray, values: np.ndarray) -> None:
-        """Set leaves ``indices`` to ``values`` (for a repeated index the last write wins)."""
-        node = self.leaf0 + np.asarray(indices, dtype=np.int64)
+        """Set leaves ``indices`` to ``values`` (for a repeated index the last write wins).
+
+        Each parent on the leaves' paths up to the top level is recomputed as the sum of its children,
+        one level at a time: a node on the path plus its sibling (node ^ 1), which is left child + right
+        child exactly (float addition is commutative).
+        """
+        node = np.asarray(indices, np.int64) + _int_scalar(self.leaf0)
         nodes = self.nodes
         nodes[node] = values
-        for _ in range(self.levels_below_top):
-            node >>= 1
-            nodes[node] = nodes[2 * node] + nodes[2 * node + 1]
+        if self.levels_below_top:
+            node = node.reshape(-1)
+            for _ in range(self.levels_below_top):
+                pair_sum = nodes[node] + nodes[node ^ _ONE]
+                node >>= _ONE
+                nodes[node] = pair_sum
         self._prefix = None
 
     def update_range(self, start: int, values: np.ndarray) -> None:
@@ -120,20 +151,65 @@ class SumTree:
 
     def find(self, mass: np.ndarray) -> np.ndarray:
         """Leaf index i for each ``mass`` u in [0, total): prefix(i) <= u < prefix(i) + p_i."""
-        prefix = self._top_prefix()
         u = np.array(mass, dtype=np.float64, copy=True)
-        first = np.minimum(np.searchsorted(prefix, u, side="right"), self.top - 1)
-        u -= prefix[first] - self.nodes[self.top + first]  # mass left inside the chosen top node
-        np.maximum(u, 0.0, out=u)  # the float difference can overshoot by an ulp
-        node = self.top + first
-        nodes = self.nodes
+        if u.ndim == 0:
+            return self.find_in_place(u.reshape(1)).reshape(())
+        return self.find_in_place(u)
+
+    def find_in_place(self, u: np.ndarray, below_total: bool = False) -> np.ndarray:
+        """:meth:`find` for a float64 array ``u`` of masses (at least 1-D) that it overwrites with what is left
+        of each mass inside its leaf, saving the copy; ``below_total`` promises every u < total (skips a clip).
+
+        The first top node whose running sum exceeds u is found by binary search; u less the mass before
+        that node then walks down: at each level, u >= left child's sum goes right, less that sum. The leaf
+        found never decreases as u grows.
+        """
+        prefix = self._prefix
+        if prefix is None:
+            prefix = self._top_prefix()
+        top, nodes = self.top, self.nodes
+        node = prefix.searchsorted(u, "right")
+        if not below_total:  # u >= total would find the node past the last
+            np.minimum(node, top - 1, out=node)
+        u -= prefix[node] - nodes[top : 2 * top][node]  # mass left inside the chosen top node
+        np.maximum(u, _ZERO, out=u)  # the float difference can overshoot by an ulp
+        node += _int_scalar(top)
         for _ in range(self.levels_below_top):
-            left = 2 * node
-            left_sum = nodes[left]
+            node += node  # the left child
+            left_sum = nodes[node]
             right = u >= left_sum
-            u -= left_sum * right
-            node = left + right
-        return node - self.leaf0
+            left_sum *= right
+            u -= left_sum
+            node += right
+        node -= _int_scalar(self.leaf0)
+        return node
+
+
+# Array operands as 0-d arrays, which numpy takes faster than Python scalars (no weak-scalar promotion).
+_ZERO = np.zeros((), dtype=np.float64)
+_ONE = np.ones((), dtype=np.int64)
+for _constant in (_ZERO, _ONE):
+    _constant.flags.writeable = False
+
+
+@lru_cache(maxsize=64)
+def _int_scalar(n: int) -> np.ndarray:
+    """``n`` as a read-only 0-d int64 array."""
+    scalar = np.full((), n, dtype=np.int64)
+    scalar.flags.writeable = False
+    return scalar
+
+
+@lru_cache(maxsize=16)
+def _counting(n: int) -> np.ndarray:
+    """0.0, 1.0, ..., n - 1 in float64 (read-only): the stratified draws' segment numbers."""
+    counting = np.arange(n, dtype=np.float64)
+    counting.flags.writeable = False
+    return counting
+
+
+_CPU = th.device("cpu")
+_TORCH_CUMSUM_FROM = 4096  # top levels larger than this take torch's cumsum
 
 
 class PrioritizedReplayBuffer(ReplayBuffer):
@@ -270,50 +346,84 @@ class PrioritizedReplayBuffer(ReplayBuffer):
     def sample(self, batch_size: int, env: VecNormalize | None = None,  # type: ignore[override]
                beta: float = 1.0) -> PrioritizedReplayBufferSamples:
         """A batch of ``batch_size`` rows with IS weights for exponent ``beta`` (1 in uniform mode)."""
-        size = self.size()
+        size = self.buffer_size if self.full else self.pos
         if size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         if self.tree is None:
-            indices = self.rng.integers(0, size, size=batch_size)
-            weights = np.ones(batch_size, dtype=np.float32)
-        else:
-            indices, probs = self._sample_proportional(batch_size)
-            raw = (size * probs) ** (-beta)
-            weights = (raw / raw.max()).astype(np.float32)
+            return self._get_samples(self.rng.integers(0, size, size=batch_size), env)
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1 in prioritized mode, got {batch_size}")
+        indices, weights = self._sample_proportional(batch_size)
+        # w_i = (N P(i)) ** -beta / max_j w_j, in place: the float64 operations of (size * probs) ** -beta
+        # followed by raw / raw.max() (an in-place ** takes the same special cases as **)
+        weights *= size
+        weights **= -beta
+        weights /= np.maximum.reduce(weights)
         return self._get_samples(indices, env, weights)
 
     def _sample_proportional(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
-        assert self.tree is not None
-        total = self.tree.total
-        mass = (np.arange(batch_size) + self.rng.random(batch_size)) * (total / batch_size)
-        indices = self.tree.find(np.minimum(mass, np.nextafter(total, 0.0)))
-        priorities = self.tree.get(indices)
-        bad = (priorities <= 0.0) | (indices >= self.size())
-        for _ in range(64):  # rounding at a segment edge can reach an empty leaf: draw those again
-            if not bad.any():
-                break
-            indices[bad] = self.tree.find(self.rng.random(int(bad.sum())) * total)
-            priorities = self.tree.get(indices)
-            bad = (priorities <= 0.0) | (indices >= self.size())
-        return indices, priorities / total
+        """Stratified proportional draws: the leaf of mass (j + U_j) * total / B for each j < B (at most
+        just below the total), each leaf that holds no row drawn again from the whole range (up to 64
+        times); returns the indices and their probabilities P(i) = p_i / total (float64)."""
+        tree = self.tree
+        assert tree is not None
+        prefix = tree._prefix
+        if prefix is None:
+            prefix = tree._top_prefix()
+        total = float(prefix[-1])
+        mass = self.rng.random(batch_size)
+        mass += _counting(batch_size)
+        mass *= total / batch_size
+        below = math.nextafter(total, 0.0)
+        if not mass[-1] <= below:  # the masses never decrease, so only then can one reach the total
+            np.minimum(mass, below, out=mass)
+        indices = tree.find_in_place(mass, 0.0 < total < math.inf)
+        priorities = tree.nodes[tree.leaf0 :][indices]
+        size = self.buffer_size if self.full else self.pos
+        # nor do the leaves found, so the last index is the largest
+        if not (indices[-1] < size and np.minimum.reduce(priorities) > 0.0):  # rare: a draw reached no row
+            bad = (priorities <= 0.0) | (indices >= size)
+            for _ in range(64):  # rounding at a segment edge can reach an empty leaf: draw those again
+                if not bad.any():
+                    break
+                indices[bad] = tree.find(self.rng.random(int(bad.sum())) * total)
+                priorities = tree.get(indices)
+                bad = (priorities <= 0.0) | (indices >= size)
+        priorities /= total
+        return indices, priorities
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None,  # type: ignore[override]
                      weights: np.ndarray | None = None) -> PrioritizedReplayBufferSamples:
-        if weights is None:
-            weights = np.ones(len(batch_inds), dtype=np.float32)
-        obs = self._normalize_obs(self.observations[batch_inds], env)
-        next_obs = self._normalize_obs(self.next_observations[batch_inds], env)
-        # the four per-row scalars travel to torch as one (B, 4) tensor
-        scalars = np.empty((len(batch_inds), 4), dtype=np.float32)
-        scalars[:, 0] = self._normalize_reward(self.rewards[batch_inds], env)
+        """Rows ``batch_inds`` as tensors on the buffer's device, with IS ``weights`` (1 when None; cast to
+        float32); observations and rewards normalised by ``env`` when it is given.
+
+        The four per-row scalars (reward, done, discount, weight) travel to torch as one (B, 4) float32
+        array, each field a (B, 1) view of its column. On the CPU the arrays are wrapped without a copy.
+        """
+        obs = self.observations.take(batch_inds, axis=0)
+        next_obs = self.next_observations.take(batch_inds, axis=0)
+        rewards = self.rewards[batch_inds]
+        if env is not None:
+            obs = self._normalize_obs(obs, env)  # type: ignore[assignment]
+            next_obs = self._normalize_obs(next_obs, env)  # type: ignore[assignment]
+            rewards = self._normalize_reward(rewards, env)
+        scalars = np.empty((len(batch_inds), 4), np.float32)
+        scalars[:, 0] = rewards
         scalars[:, 1] = self.dones[batch_inds]
         scalars[:, 2] = self.discounts[batch_inds]
-        scalars[:, 3] = weights
+        scalars[:, 3] = 1.0 if weights is None else weights
+        actions = self.actions.take(batch_inds, axis=0)
+        if self.device == _CPU and env is None:
+            wrap = th.from_numpy
+            return PrioritizedReplayBufferSamples(
+                wrap(obs), wrap(actions), wrap(next_obs), wrap(scalars[:, 1:2]), wrap(scalars[:, 0:1]),
+                wrap(scalars[:, 2:3]), wrap(scalars[:, 3:4]), batch_inds,
+            )
         columns = self.to_torch(scalars)
         return PrioritizedReplayBufferSamples(
-            observations=self.to_torch(obs),  # type: ignore[arg-type]
-            actions=self.to_torch(self.actions[batch_inds]),
-            next_observations=self.to_torch(next_obs),  # type: ignore[arg-type]
+            observations=self.to_torch(obs),
+            actions=self.to_torch(actions),
+            next_observations=self.to_torch(next_obs),
             dones=columns[:, 1:2],
             rewards=columns[:, 0:1],
             discounts=columns[:, 2:3],
@@ -325,16 +435,24 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         """Set p_i = (|delta_i| + prio_eps) ** alpha for the sampled rows (no-op in uniform mode)."""
         if self.tree is None:
             return
-        td = np.abs(np.asarray(td_errors, dtype=np.float64).reshape(-1))
-        if not np.isfinite(td).all():
-            bad = np.flatnonzero(~np.isfinite(td))
-            raise ValueError(
-                f"non-finite TD error at {bad.size} of {td.size} sampled transitions (first: batch row "
-                f"{bad[0]}, value {td[bad[0]]}); the Q-network has diverged: lower the learning rate"
-            )
-        priorities = (td + self.prio_eps) ** self.alpha
-        self.tree.update(np.asarray(indices), priorities)
-        self.max_priority = max(self.max_priority, float(priorities.max()))
+        priorities = np.abs(np.asarray(td_errors, np.float64).reshape(-1))
+        priorities += self.prio_eps
+        priorities **= self.alpha
+        peak = np.maximum.reduce(priorities)
+        # a NaN or infinite |td| makes its priority NaN or inf (alpha > 0), and max propagates both: only
+        # then (or with alpha 0) are the TD errors themselves checked, before anything is written
+        if not peak < math.inf or self.alpha == 0.0:
+            td = np.abs(np.asarray(td_errors, np.float64).reshape(-1))
+            finite = np.isfinite(td)
+            if not finite.all():
+                bad = np.flatnonzero(~finite)
+                raise ValueError(
+                    f"non-finite TD error at {bad.size} of {td.size} sampled transitions (first: batch row "
+                    f"{bad[0]}, value {td[bad[0]]}); the Q-network has diverged: lower the learning rate"
+                )
+        self.tree.update(indices, priorities)
+        if peak > self.max_priority:  # max(max_priority, peak), as before
+            self.max_priority = float(peak)
 
 
 class _NStepFolder:

@@ -53,14 +53,13 @@ class Settings:
 
 @dataclass
 class Round:
-    """What :meth:`Engine.train_round` did per row: its losses, and the loss that stopped it, if any.
+    """What :meth:`Engine.train_round` did: each row's losses, one per step it took.
 
     A row whose loss is not finite or beyond :data:`Q_LIMIT` is not updated by that step and takes no
     further step in the round; its losses end with that value.
     """
 
     losses: dict[int, list[float]] = field(default_factory=dict)
-    diverged: set[int] = field(default_factory=set)
 
 
 def with_terminal_observations(new_obs: np.ndarray, dones: np.ndarray, infos: Sequence[dict]) -> np.ndarray:
@@ -190,12 +189,10 @@ class Engine:
                 result.losses[s].append(values[s])
                 if values[s] <= Q_LIMIT:  # NaN fails this too
                     kept.append(i)
-                else:
-                    result.diverged.add(s)
             updated = [active[i] for i in kept]
             if updated:
                 self.stack.clip_gradients(self.settings.max_grad_norm)
-                self.stack.adam.step(lr, updated)
+                self.stack.optimizer.step(lr, updated)
                 self.replay.update_priorities(updated, indices[kept], errors.cpu().numpy()[updated])
             active = updated
         return result

@@ -84,6 +84,22 @@ class StackedAdam:
                         maximize=False)
 
 
+class PolicyOptimizer:
+    """One policy's own optimizer (any ``torch.optim.Optimizer``) behind :class:`StackedAdam`'s ``step``:
+    the stack's gradients become the parameters' ``.grad`` and the optimizer steps them (S = 1 only; its
+    learning rate is the one SB3's ``_update_learning_rate`` set in its parameter groups)."""
+
+    def __init__(self, optimizer: th.optim.Optimizer, params: Sequence[th.Tensor], grads: Sequence[th.Tensor]) -> None:
+        self.optimizer, self.params, self.grads = optimizer, list(params), [g[0] for g in grads]
+
+    def step(self, lr: np.ndarray, rows: Sequence[int]) -> None:
+        if not rows:
+            return
+        for param, grad in zip(self.params, self.grads):
+            param.grad = grad
+        self.optimizer.step()
+
+
 class ModelStack:
     """S models' online and target parameters, gradients and Adam state (see the module docstring).
 
@@ -98,7 +114,8 @@ class ModelStack:
 
     def __init__(self, online: list[th.Tensor], target: list[th.Tensor], exp_avg: list[th.Tensor],
                  exp_avg_sq: list[th.Tensor], steps: list[list[th.Tensor]], betas: tuple[float, float],
-                 eps: float) -> None:
+                 eps: float, optimizer: th.optim.Optimizer | None = None,
+                 params: Sequence[th.Tensor] | None = None) -> None:
         self.online, self.target, self.exp_avg, self.exp_avg_sq, self.steps = online, target, exp_avg, exp_avg_sq, steps
         self.n_models = online[0].shape[0]
         self.shapes = [tuple(p.shape[1:]) for p in online]
@@ -108,7 +125,10 @@ class ModelStack:
         bounds = np.cumsum([0, *sizes]).tolist()
         self.grads = [self.grad_flat[:, a:b].view(self.n_models, *shape)
                       for a, b, shape in zip(bounds[:-1], bounds[1:], self.shapes)]
-        self.adam = StackedAdam(online, self.grads, exp_avg, exp_avg_sq, steps, betas, eps)
+        #: the update: Adam on the rows, or (``optimizer`` given, S = 1) that policy's own optimizer
+        self.optimizer: StackedAdam | PolicyOptimizer = (
+            StackedAdam(online, self.grads, exp_avg, exp_avg_sq, steps, betas, eps) if optimizer is None
+            else PolicyOptimizer(optimizer, params or [], self.grads))
 
     @property
     def device(self) -> th.device:
@@ -116,11 +136,19 @@ class ModelStack:
 
     @classmethod
     def bind(cls, q_net: th.nn.Module, q_net_target: th.nn.Module, optimizer: th.optim.Optimizer) -> ModelStack:
-        """One policy's own tensors seen as a stack of one (S = 1): every update lands in the policy."""
+        """One policy's own tensors seen as a stack of one (S = 1): every update lands in the policy.
+
+        An optimizer :class:`StackedAdam` does not run (another class, weight decay, AMSGrad, several
+        groups) steps the policy itself (:class:`PolicyOptimizer`); the moments are then empty."""
         params = list(q_net.parameters())
+        target = [p.unsqueeze(0) for p in q_net_target.parameters()]
+        if not plain_adam(optimizer):
+            empty: list[th.Tensor] = []
+            return cls([p.unsqueeze(0) for p in params], target, empty, empty, [[]], (0.9, 0.999), 1e-8,
+                       optimizer, params)
         states = [_adam_state(optimizer, p) for p in params]
         group = optimizer.param_groups[0]
-        return cls([p.unsqueeze(0) for p in params], [p.unsqueeze(0) for p in q_net_target.parameters()],
+        return cls([p.unsqueeze(0) for p in params], target,
                    [s["exp_avg"].unsqueeze(0) for s in states], [s["exp_avg_sq"].unsqueeze(0) for s in states],
                    [[s["step"] for s in states]], tuple(group["betas"]), float(group["eps"]))
 
