@@ -215,9 +215,11 @@ def test_the_kernel_and_the_reference_train_alike() -> None:
     reference.learn(total_timesteps=10)
     kernel.learn(total_timesteps=10)
     reference.attach(Engine.of([reference], kernel=False), 0)
-    assert isinstance(reference.engine.network, AutogradNetwork)
     kernel.learn(total_timesteps=200, reset_num_timesteps=False)
     reference.learn(total_timesteps=200, reset_num_timesteps=False)
+    assert isinstance(reference.engine.network, AutogradNetwork) and isinstance(kernel.engine.network, MLPKernel)
+    assert reference._n_updates == kernel._n_updates > 50
+    assert any(not th.equal(a, b) for a, b in zip(kernel.q_net.parameters(), reference.q_net.parameters()))
     for a, b in zip(kernel.q_net.parameters(), reference.q_net.parameters()):
         th.testing.assert_close(a, b, rtol=1e-3, atol=1e-4)
 

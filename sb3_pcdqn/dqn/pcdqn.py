@@ -10,8 +10,7 @@ DQN on the same (flat) buffer layout:
   off, y uses max_a Q_target(s', a);
 - ``prioritized``: :class:`~sb3_pcdqn.dqn.buffers.PrioritizedReplayBuffer` in proportional mode, the
   loss mean(w * Huber(delta)) with IS weights w, beta annealed linearly from ``beta_0`` to 1 over the
-  run, priorities updated after every gradient step; off, uniform sampling with w = 1.
-
+  run, priorities updated after every gradient step; off, uniform sampling with w = 1;
 - ``distributional`` (with ``n_quantiles``): the network outputs N quantiles per action and learns
   them with QR-DQN's quantile Huber loss (Dabney et al. 2018; :class:`~sb3_pcdqn.dqn.heads.Quantiles`),
   with the same double target (a* by mean value), prioritized replay (priority: each sample's loss)
@@ -197,10 +196,10 @@ class PCDQN(TrialBudgetMixin, DQN):
         #: the generator of the epsilon coins and random actions (seeded with the model's seed; not saved)
         self.explore_rng = np.random.default_rng(self.seed)
         self._engine: Engine | None = None
-        self._row = 0
+        self._row, self._own_engine = 0, False
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "explore_rng", "_engine", "_row"]
+        return [*super()._excluded_save_params(), "explore_rng", "_engine", "_row", "_own_engine"]
 
     # ------------------------------------------------------------------ the engine
     @property
@@ -208,7 +207,7 @@ class PCDQN(TrialBudgetMixin, DQN):
         """The engine this model learns on: its own (S = 1, bound to its tensors; made on first use), or
         the pack's it is attached to."""
         if self._engine is None:
-            self._engine, self._row = Engine.of([self]), 0
+            self._engine, self._row, self._own_engine = Engine.of([self]), 0, True
         return self._engine
 
     @property
@@ -217,8 +216,9 @@ class PCDQN(TrialBudgetMixin, DQN):
         return self._row
 
     def attach(self, engine: Engine, row: int) -> None:
-        """Learn as row ``row`` of ``engine`` (a pack's) until :meth:`detach`."""
-        self._engine, self._row = engine, int(row)
+        """Learn as row ``row`` of ``engine`` (a pack's, or one built otherwise, e.g. ``Engine.of([model],
+        kernel=False)``) until :meth:`detach`."""
+        self._engine, self._row, self._own_engine = engine, int(row), False
 
     def detach(self) -> None:
         """Take this model's row of the engine it is attached to into its own tensors, and learn alone again."""
@@ -228,7 +228,7 @@ class PCDQN(TrialBudgetMixin, DQN):
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         out = super()._setup_learn(*args, **kwargs)
-        if self._engine is not None and self._engine.n_models == 1:
+        if self._own_engine:
             self._engine = None  # bind again: the buffer, the modules or the optimizer may have been replaced
         return out
 
