@@ -109,7 +109,7 @@ def step_breakdown(task: dict[str, Any], algo: dict[str, Any], warm_timesteps: i
 
     def optimizer() -> None:
         stack.clip_gradients(model.max_grad_norm)
-        stack.adam.step(np.array([0.0]), [0])  # lr 0: the moments move, the network does not
+        stack.optimizer.step(np.array([0.0]), [0])  # lr 0: the moments move, the network does not
 
     forward()
     loss()

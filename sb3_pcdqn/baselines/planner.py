@@ -106,6 +106,11 @@ class Planner:
         self._logger: Logger = configure(folder=None, format_strings=[])
 
     # ------------------------------------------------------------------ what callbacks read
+    @property
+    def total_trials(self) -> int | None:
+        """The value of ``trials_done`` at which the current (or last) ``learn`` stops."""
+        return self._total_trials
+
     def get_env(self) -> MinefieldVecEnv:
         return self.env
 

@@ -286,9 +286,8 @@ class LearnProgress(BaseCallback):
         from sb3_pcdqn.progress import Progress
 
         model = self.model
-        # a learner's budget; the planner baseline (not a TrialBudgetMixin) keeps its own in _total_trials
-        total_trials: int | None = (model.total_trials if isinstance(model, TrialBudgetMixin)
-                                    else getattr(model, "_total_trials", None))
+        # a learner's budget, or the planner baseline's (not a TrialBudgetMixin, with a total_trials of its own)
+        total_trials: int | None = getattr(model, "total_trials", None)
         self._by_trials = total_trials is not None
         if total_trials is not None:
             total, initial, unit = total_trials, getattr(model, "trials_done", 0), "trial"
