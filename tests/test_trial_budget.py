@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 import pytest
 import supersuit as ss
-import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
@@ -29,14 +28,6 @@ SMALL: dict[str, Any] = {"learning_starts": 50, "buffer_size": 2_000, "batch_siz
 LEARNERS = {"pcdqn": PCDQN, "dqn": TrialDQN, "qrdqn": TrialQRDQN}
 NO_TRIALS = r"^total_trials needs an env that reports finished trials in infos\['trial'\] .*use total_timesteps$"
 BACKSTOP = 20_000  # a total_timesteps that ends learn if the refusal never comes: the test fails, it never hangs
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    n = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(n)
 
 
 class EpisodeCounter(BaseCallback):

@@ -288,8 +288,10 @@ class PCDQN(TrialBudgetMixin, DQN):
         self.end_training(gradient_steps, result.losses[row])
 
     def begin_training(self) -> tuple[float, float]:
-        """Training mode, this round's learning rate and beta (set and returned)."""
-        self.policy.set_training_mode(True)
+        """Training mode, this round's learning rate and beta (set and returned). A model attached to a
+        pack's engine leaves its modules as they are: they are not what trains until it detaches."""
+        if self._engine is None or self._engine.n_models == 1:
+            self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         self.beta = self.beta_0 + (1.0 - self.beta_0) * (1.0 - self._current_progress_remaining)
         return float(self.policy.optimizer.param_groups[0]["lr"]), self.beta
