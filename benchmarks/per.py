@@ -11,8 +11,10 @@ by an update of the sampled rows' priorities with pre-generated random |TD| erro
   eps=1e-6)`` filled with ``add``; ``sample`` returns numpy arrays,
   ``update_priorities(samples["indexes"], td)``.
 
-The two are timed alternately (A B A B) in one process. Also timed, per capacity: adding 1024 rows
-(one VecEnv step of 256 worlds x 4 agents) to the full buffer.
+The two are timed alternately (A B A B) in one process, at batch sizes 32, 64, 128 and 256 by default.
+The headline is batch 64 (PCDQN's default ``batch_size``) at 1,000,000 rows, with the target of at most
+cpprb's time. Also timed, per capacity: adding 1024 rows (one VecEnv step of 256 worlds x 4 agents) to
+the full buffer.
 """
 
 from __future__ import annotations
@@ -37,8 +39,9 @@ OBS_DIM, N_ACTIONS = 34, 8  # the 16x16 task's observation and action spaces
 ALPHA, BETA = 0.6, 0.4
 PRIO_EPS = 1e-6  # ours' default prio_eps; cpprb's eps is set to the same
 CAPACITIES = (10_000, 100_000, 1_000_000)
-BATCH_SIZES = (32, 256)
-HEADLINE_BATCH = 256
+BATCH_SIZES = (32, 64, 128, 256)
+HEADLINE_BATCH = 64  # PCDQN's default batch_size
+HEADLINE_CAPACITY = 1_000_000  # the target's case, with HEADLINE_BATCH
 ADD_ROWS = 1024  # one VecEnv step of 256 worlds x 4 agents
 FILL_CHUNK = 65_536
 TD_POOL = 64  # pre-generated |TD| vectors per batch size, cycled
@@ -280,9 +283,9 @@ def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[st
 def _headline_case(result: dict[str, Any]) -> str | None:
     """Why the target does not apply: the headline was measured at another capacity or batch size."""
     case = (result["capacity"], result["batch_size"])
-    if case == (1_000_000, 256):
+    if case == (HEADLINE_CAPACITY, HEADLINE_BATCH):
         return None
-    return f"measured at {case[0]:,} x {case[1]}; the target is for 1,000,000 x 256"
+    return f"measured at {case[0]:,} x {case[1]}; the target is for {HEADLINE_CAPACITY:,} x {HEADLINE_BATCH}"
 
 
 DECLARATION = Declaration(
@@ -292,7 +295,7 @@ DECLARATION = Declaration(
     section=section,
     targets=(
         Target(
-            "time of sample(256) + update_priorities against cpprb, 1,000,000 rows",
+            f"time of sample({HEADLINE_BATCH}) + update_priorities against cpprb, {HEADLINE_CAPACITY:,} rows",
             "vs_cpprb",
             "<=",
             1.0,
@@ -300,8 +303,8 @@ DECLARATION = Declaration(
             applies=_headline_case,
             explain=lambda r: (
                 f"Ours takes {r['ours_us']:.0f} us, cpprb {r['cpprb_us']:.0f} us. Ours pays a fixed"
-                " cost per call (numpy calls per tree level, the running sum over the tree's top level, torch"
-                " wrapping) that cpprb's C++ does not."
+                " cost per call (six numpy calls per tree level in the search and six in the update,"
+                " the running sum over the tree's top level, seven torch tensors) that cpprb's C++ does not."
             ),
         ),
     ),

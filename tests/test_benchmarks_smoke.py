@@ -44,8 +44,8 @@ def test_per_benchmark_ends_with_one_json_line() -> None:
     for key in ("ours_us", "cpprb_us", "vs_cpprb"):
         assert isinstance(result[key], float) and result[key] > 0, key
     assert result["vs_cpprb"] == pytest.approx(result["ours_us"] / result["cpprb_us"])
-    assert (result["capacity"], result["batch_size"]) == (10_000, 256)
-    assert [(c["capacity"], c["batch"]) for c in result["cases"]] == [(10_000, 32), (10_000, 256)]
+    assert (result["capacity"], result["batch_size"]) == (10_000, 64)
+    assert [(c["capacity"], c["batch"]) for c in result["cases"]] == [(10_000, b) for b in (32, 64, 128, 256)]
     assert [a["capacity"] for a in result["add_cases"]] == [10_000]
     assert all(a["ours_add_us"] > 0 and a["cpprb_add_us"] > 0 for a in result["add_cases"])
     assert {"python", "numpy", "cpu_count"} <= set(result["machine"])
@@ -228,8 +228,8 @@ def test_report_names_a_failed_benchmark_and_its_targets() -> None:
     from benchmarks import report
 
     declared = report.declarations()
-    per = {"ours_us": 30.0, "cpprb_us": 20.0, "vs_cpprb": 1.5, "capacity": 1_000_000, "batch_size": 256}
-    per_cases = [{"capacity": 1_000_000, "batch": 256, "ours_us": 30.0, "cpprb_us": 20.0, "vs_cpprb": 1.5}]
+    per = {"ours_us": 30.0, "cpprb_us": 20.0, "vs_cpprb": 1.5, "capacity": 1_000_000, "batch_size": 64}
+    per_cases = [{"capacity": 1_000_000, "batch": 64, "ours_us": 30.0, "cpprb_us": 20.0, "vs_cpprb": 1.5}]
     outcomes = {
         "env": report.Outcome("env", [], returncode=1, stderr_tail="RuntimeError: boom"),
         "per": report.Outcome(
@@ -269,7 +269,7 @@ def test_report_names_a_failed_benchmark_and_its_targets() -> None:
     assert "- **env did not finish** (exit 1): RuntimeError: boom" in text
     assert "## Environment throughput against SuperSuit" in text and "Did not finish: exit 1" in text
     assert (
-        "**per: time of sample(256) + update_priorities against cpprb, 1,000,000 rows is 1.50x, target at most"
+        "**per: time of sample(64) + update_priorities against cpprb, 1,000,000 rows is 1.50x, target at most"
         " 1.00x.** Ours takes 30 us, cpprb 20 us." in text
     )
     assert "Load average when the run began: 2.00." in text

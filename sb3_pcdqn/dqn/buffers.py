@@ -27,7 +27,6 @@ import math
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
-from functools import lru_cache
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -35,6 +34,8 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_pcdqn.dqn.sumtree import SumTree
 
 
 @contextmanager
@@ -60,156 +61,7 @@ class PrioritizedReplayBufferSamples(NamedTuple):
     indices: np.ndarray
 
 
-class SumTree:
-    """A binary sum tree over ``capacity`` leaves in one float64 array, vectorised over batches.
-
-    Heap layout: node k has children 2k and 2k + 1; leaf i is node ``leaf0 + i`` where ``leaf0`` is
-    the smallest power of two >= capacity. Only the levels from the leaves up to the *top level*
-    (nodes ``top .. 2 top - 1``, at most 8192 of them) are kept: a search starts with one binary search
-    over the top level's running sum, then walks down the ``levels_below_top = log2(leaf0 / top)``
-    remaining levels, six array operations a level for the whole batch (an update too). Parents are
-    recomputed from their children on every update (never adjusted by differences), so sums do not drift.
-
-    The running sum over the top level (``_prefix``) is rebuilt lazily, after an update, always into the
-    same array; code that writes ``nodes`` itself sets ``_prefix = None`` (or hands the tree a running sum
-    of its own, which the tree never writes).
-    """
-
-    TOP_LEVEL_MAX = 8192
-
-    def __init__(self, capacity: int) -> None:
-        if capacity < 1:
-            raise ValueError(f"capacity must be >= 1, got {capacity}")
-        self.capacity = int(capacity)
-        self.leaf0 = 1 << (self.capacity - 1).bit_length()
-        # a level of descent costs about as much as a running sum over ~2000 top nodes
-        self.top = min(self.leaf0, max(self.leaf0 >> 6, 2048), self.TOP_LEVEL_MAX)
-        self.levels_below_top = (self.leaf0 // self.top).bit_length() - 1
-        self.nodes = np.zeros(2 * self.leaf0, dtype=np.float64)
-        self._prefix: np.ndarray | None = None  # running sum over the top level, rebuilt lazily
-        self._prefix_out: np.ndarray | None = None  # the array it is rebuilt into, allocated once
-
-    def _top_prefix(self) -> np.ndarray:
-        """The running sum over the top level, ``np.cumsum(nodes[top : 2 * top])``: element k is top node
-        0 + ... + top node k, added left to right in float64.
-
-        Over more than 4096 top nodes it is computed by torch's CPU ``cumsum``, which adds in the same order
-        in a float64 accumulator (the same numbers: ``tests/test_buffer_exact.py`` pins them) about three
-        times faster; below that, numpy's call costs less than torch's.
-        """
-        if self._prefix is None:
-            out = getattr(self, "_prefix_out", None)  # absent from trees pickled before it existed
-            if out is None:
-                out = self._prefix_out = np.empty(self.top, dtype=np.float64)
-            top_level = self.nodes[self.top : 2 * self.top]
-            if self.top > _TORCH_CUMSUM_FROM:
-                th.cumsum(th.from_numpy(top_level), 0, out=th.from_numpy(out))
-            else:
-                np.add.accumulate(top_level, out=out)  # what np.cumsum calls
-            self._prefix = out
-        return self._prefix
-
-    @property
-    def total(self) -> float:
-        """Sum of all leaves."""
-        return float(self._top_prefix()[-1])
-
-    def get(self, indices: np.ndarray) -> np.ndarray:
-        """The priorities of leaves ``indices``."""
-        return self.nodes[self.leaf0 + np.asarray(indices)]
-
-    def update(self, indices: np.ndarray, values: np.ndarray) -> None:
-        """Set leaves ``indices`` to ``values`` (for a repeated index the last write wins).
-
-        Each parent on the leaves' paths up to the top level is recomputed as the sum of its children,
-        one level at a time: a node on the path plus its sibling (node ^ 1), which is left child + right
-        child exactly (float addition is commutative).
-        """
-        node = np.asarray(indices, np.int64) + _int_scalar(self.leaf0)
-        nodes = self.nodes
-        nodes[node] = values
-        if self.levels_below_top:
-            node = node.reshape(-1)
-            for _ in range(self.levels_below_top):
-                pair_sum = nodes[node] + nodes[node ^ _ONE]
-                node >>= _ONE
-                nodes[node] = pair_sum
-        self._prefix = None
-
-    def update_range(self, start: int, values: np.ndarray) -> None:
-        """Set the leaves ``start, start + 1, ...`` (no wrap-around) to ``values``, with slices."""
-        lo = self.leaf0 + int(start)
-        hi = lo + len(values)  # exclusive
-        if hi - lo == 0:
-            return
-        nodes = self.nodes
-        nodes[lo:hi] = values
-        for _ in range(self.levels_below_top):
-            lo, hi = lo >> 1, ((hi - 1) >> 1) + 1
-            nodes[lo:hi] = nodes[2 * lo : 2 * hi : 2] + nodes[2 * lo + 1 : 2 * hi : 2]
-        self._prefix = None
-
-    def find(self, mass: np.ndarray) -> np.ndarray:
-        """Leaf index i for each ``mass`` u in [0, total): prefix(i) <= u < prefix(i) + p_i."""
-        u = np.array(mass, dtype=np.float64, copy=True)
-        if u.ndim == 0:
-            return self.find_in_place(u.reshape(1)).reshape(())
-        return self.find_in_place(u)
-
-    def find_in_place(self, u: np.ndarray, below_total: bool = False) -> np.ndarray:
-        """:meth:`find` for a float64 array ``u`` of masses (at least 1-D) that it overwrites with what is left
-        of each mass inside its leaf, saving the copy; ``below_total`` promises every u < total (skips a clip).
-
-        The first top node whose running sum exceeds u is found by binary search; u less the mass before
-        that node then walks down: at each level, u >= left child's sum goes right, less that sum. The leaf
-        found never decreases as u grows.
-        """
-        prefix = self._prefix
-        if prefix is None:
-            prefix = self._top_prefix()
-        top, nodes = self.top, self.nodes
-        node = prefix.searchsorted(u, "right")
-        if not below_total:  # u >= total would find the node past the last
-            np.minimum(node, top - 1, out=node)
-        u -= prefix[node] - nodes[top : 2 * top][node]  # mass left inside the chosen top node
-        np.maximum(u, _ZERO, out=u)  # the float difference can overshoot by an ulp
-        node += _int_scalar(top)
-        for _ in range(self.levels_below_top):
-            node += node  # the left child
-            left_sum = nodes[node]
-            right = u >= left_sum
-            left_sum *= right
-            u -= left_sum
-            node += right
-        node -= _int_scalar(self.leaf0)
-        return node
-
-
-# Array operands as 0-d arrays, which numpy takes faster than Python scalars (no weak-scalar promotion).
-_ZERO = np.zeros((), dtype=np.float64)
-_ONE = np.ones((), dtype=np.int64)
-for _constant in (_ZERO, _ONE):
-    _constant.flags.writeable = False
-
-
-@lru_cache(maxsize=64)
-def _int_scalar(n: int) -> np.ndarray:
-    """``n`` as a read-only 0-d int64 array."""
-    scalar = np.full((), n, dtype=np.int64)
-    scalar.flags.writeable = False
-    return scalar
-
-
-@lru_cache(maxsize=16)
-def _counting(n: int) -> np.ndarray:
-    """0.0, 1.0, ..., n - 1 in float64 (read-only): the stratified draws' segment numbers."""
-    counting = np.arange(n, dtype=np.float64)
-    counting.flags.writeable = False
-    return counting
-
-
 _CPU = th.device("cpu")
-_TORCH_CUMSUM_FROM = 4096  # top levels larger than this take torch's cumsum
 
 
 class PrioritizedReplayBuffer(ReplayBuffer):
@@ -230,22 +82,10 @@ class PrioritizedReplayBuffer(ReplayBuffer):
     :param seed: seeds the buffer's sampling generator (see :meth:`seed`).
     """
 
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        prioritized: bool = True,
-        alpha: float = 0.6,
-        prio_eps: float = 1e-6,
-        n_steps: int = 1,
-        gamma: float = 0.99,
-        seed: int | None = None,
-    ) -> None:
+    def __init__(self, buffer_size: int, observation_space: spaces.Space, action_space: spaces.Space,
+                 device: th.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
+                 handle_timeout_termination: bool = True, prioritized: bool = True, alpha: float = 0.6,
+                 prio_eps: float = 1e-6, n_steps: int = 1, gamma: float = 0.99, seed: int | None = None) -> None:
         BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
         if optimize_memory_usage:
             raise ValueError("optimize_memory_usage is not supported by PrioritizedReplayBuffer; use False")
@@ -324,9 +164,8 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             return
         C = self.buffer_size
         if m > C:  # only the newest C rows can survive
-            obs, next_obs, actions, rewards, dones, discounts = (
-                a[-C:] for a in (obs, next_obs, actions, rewards, dones, discounts)
-            )
+            obs, next_obs, actions, rewards, dones, discounts = (a[-C:] for a in (obs, next_obs, actions, rewards,
+                                                                                  dones, discounts))
             m = C
         idx = (self.pos + np.arange(m)) % C
         if self.tree is not None:  # new rows at the running max priority
@@ -351,37 +190,25 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             raise ValueError("cannot sample from an empty replay buffer")
         if self.tree is None:
             return self._get_samples(self.rng.integers(0, size, size=batch_size), env)
-        if batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1 in prioritized mode, got {batch_size}")
         indices, weights = self._sample_proportional(batch_size)
-        # w_i = (N P(i)) ** -beta / max_j w_j, in place: the float64 operations of (size * probs) ** -beta
-        # followed by raw / raw.max() (an in-place ** takes the same special cases as **)
-        weights *= size
+        weights *= size  # (size * probs) ** -beta / its max, in place (in-place ** has the special cases of **)
         weights **= -beta
         weights /= np.maximum.reduce(weights)
         return self._get_samples(indices, env, weights)
 
     def _sample_proportional(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
-        """Stratified proportional draws: the leaf of mass (j + U_j) * total / B for each j < B (at most
-        just below the total), each leaf that holds no row drawn again from the whole range (up to 64
-        times); returns the indices and their probabilities P(i) = p_i / total (float64)."""
-        tree = self.tree
+        """For each j < B the leaf of mass (j + U_j) * total / B (kept below the total), leaves that hold no row
+        drawn again (up to 64 times): the indices and their probabilities P(i) = p_i / total."""
+        tree, size = self.tree, self.size()
         assert tree is not None
-        prefix = tree._prefix
-        if prefix is None:
-            prefix = tree._top_prefix()
-        total = float(prefix[-1])
-        mass = self.rng.random(batch_size)
-        mass += _counting(batch_size)
+        total, mass = tree.total, self.rng.random(batch_size)
+        mass += np.arange(batch_size, dtype=np.float64)
         mass *= total / batch_size
-        below = math.nextafter(total, 0.0)
-        if not mass[-1] <= below:  # the masses never decrease, so only then can one reach the total
+        if not mass[-1] <= (below := math.nextafter(total, 0.0)):  # masses never decrease: else none reaches total
             np.minimum(mass, below, out=mass)
-        indices = tree.find_in_place(mass, 0.0 < total < math.inf)
+        indices = tree.find(mass)
         priorities = tree.nodes[tree.leaf0 :][indices]
-        size = self.buffer_size if self.full else self.pos
-        # nor do the leaves found, so the last index is the largest
-        if not (indices[-1] < size and np.minimum.reduce(priorities) > 0.0):  # rare: a draw reached no row
+        if not (indices[-1] < size and np.minimum.reduce(priorities) > 0.0):  # indices never decrease either
             bad = (priorities <= 0.0) | (indices >= size)
             for _ in range(64):  # rounding at a segment edge can reach an empty leaf: draw those again
                 if not bad.any():
@@ -389,67 +216,38 @@ class PrioritizedReplayBuffer(ReplayBuffer):
                 indices[bad] = tree.find(self.rng.random(int(bad.sum())) * total)
                 priorities = tree.get(indices)
                 bad = (priorities <= 0.0) | (indices >= size)
-        priorities /= total
-        return indices, priorities
+        return indices, priorities / total
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None,  # type: ignore[override]
                      weights: np.ndarray | None = None) -> PrioritizedReplayBufferSamples:
-        """Rows ``batch_inds`` as tensors on the buffer's device, with IS ``weights`` (1 when None; cast to
-        float32); observations and rewards normalised by ``env`` when it is given.
-
-        The four per-row scalars (reward, done, discount, weight) travel to torch as one (B, 4) float32
-        array, each field a (B, 1) view of its column. On the CPU the arrays are wrapped without a copy.
-        """
-        obs = self.observations.take(batch_inds, axis=0)
-        next_obs = self.next_observations.take(batch_inds, axis=0)
-        rewards = self.rewards[batch_inds]
+        """Rows ``batch_inds`` as tensors on the device with IS ``weights`` (1 if None), normalised by ``env``;
+        the per-row scalars travel as one (B, 4) float32 array, each a (B, 1) view (no copy on the CPU)."""
+        obs, next_obs = self.observations.take(batch_inds, axis=0), self.next_observations.take(batch_inds, axis=0)
+        rewards, actions = self.rewards[batch_inds], self.actions.take(batch_inds, axis=0)
         if env is not None:
-            obs = self._normalize_obs(obs, env)  # type: ignore[assignment]
-            next_obs = self._normalize_obs(next_obs, env)  # type: ignore[assignment]
+            obs, next_obs = self._normalize_obs(obs, env), self._normalize_obs(next_obs, env)  # type: ignore[assignment]
             rewards = self._normalize_reward(rewards, env)
         scalars = np.empty((len(batch_inds), 4), np.float32)
-        scalars[:, 0] = rewards
-        scalars[:, 1] = self.dones[batch_inds]
-        scalars[:, 2] = self.discounts[batch_inds]
+        scalars[:, 0], scalars[:, 1], scalars[:, 2] = rewards, self.dones[batch_inds], self.discounts[batch_inds]
         scalars[:, 3] = 1.0 if weights is None else weights
-        actions = self.actions.take(batch_inds, axis=0)
-        if self.device == _CPU and env is None:
-            wrap = th.from_numpy
-            return PrioritizedReplayBufferSamples(
-                wrap(obs), wrap(actions), wrap(next_obs), wrap(scalars[:, 1:2]), wrap(scalars[:, 0:1]),
-                wrap(scalars[:, 2:3]), wrap(scalars[:, 3:4]), batch_inds,
-            )
-        columns = self.to_torch(scalars)
-        return PrioritizedReplayBufferSamples(
-            observations=self.to_torch(obs),
-            actions=self.to_torch(actions),
-            next_observations=self.to_torch(next_obs),
-            dones=columns[:, 1:2],
-            rewards=columns[:, 0:1],
-            discounts=columns[:, 2:3],
-            weights=columns[:, 3:4],
-            indices=batch_inds,
-        )
+        t = th.from_numpy if self.device == _CPU and env is None else self.to_torch  # the same tensors on the CPU
+        return PrioritizedReplayBufferSamples(t(obs), t(actions), t(next_obs), t(scalars[:, 1:2]), t(scalars[:, 0:1]),
+                                              t(scalars[:, 2:3]), t(scalars[:, 3:4]), batch_inds)
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
         """Set p_i = (|delta_i| + prio_eps) ** alpha for the sampled rows (no-op in uniform mode)."""
         if self.tree is None:
             return
-        priorities = np.abs(np.asarray(td_errors, np.float64).reshape(-1))
-        priorities += self.prio_eps
+        td = np.abs(np.asarray(td_errors, np.float64).reshape(-1))
+        priorities = td + self.prio_eps
         priorities **= self.alpha
-        peak = np.maximum.reduce(priorities)
-        # a NaN or infinite |td| makes its priority NaN or inf (alpha > 0), and max propagates both: only
-        # then (or with alpha 0) are the TD errors themselves checked, before anything is written
-        if not peak < math.inf or self.alpha == 0.0:
-            td = np.abs(np.asarray(td_errors, np.float64).reshape(-1))
-            finite = np.isfinite(td)
-            if not finite.all():
-                bad = np.flatnonzero(~finite)
-                raise ValueError(
-                    f"non-finite TD error at {bad.size} of {td.size} sampled transitions (first: batch row "
-                    f"{bad[0]}, value {td[bad[0]]}); the Q-network has diverged: lower the learning rate"
-                )
+        peak = np.maximum.reduce(priorities)  # NaN or inf if a |td| is (alpha > 0; max propagates both)
+        if (not peak < math.inf or self.alpha == 0.0) and not (finite := np.isfinite(td)).all():
+            bad = np.flatnonzero(~finite)
+            raise ValueError(
+                f"non-finite TD error at {bad.size} of {td.size} sampled transitions (first: batch row "
+                f"{bad[0]}, value {td[bad[0]]}); the Q-network has diverged: lower the learning rate"
+            )
         self.tree.update(indices, priorities)
         if peak > self.max_priority:  # max(max_priority, peak), as before
             self.max_priority = float(peak)

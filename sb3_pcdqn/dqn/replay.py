@@ -115,7 +115,7 @@ class StackedReplay:
             buffer.full = buffer.full or buffer.pos + m >= C
             buffer.pos = int((buffer.pos + m) % C)
             if buffer.tree is not None:
-                buffer.tree._prefix = None
+                buffer.tree.changed()
 
     def _set_leaves(self, seed_of: np.ndarray, where: np.ndarray, values: np.ndarray) -> None:
         """Set leaf ``where[i]`` of tree ``seed_of[i]`` to ``values[i]`` and recompute the parents above them."""
@@ -182,12 +182,12 @@ class StackedReplay:
         for i in np.flatnonzero(bad.any(axis=1)).tolist():  # rare: the buffer's own redraws, from its own generator
             tree = self.trees[rows[i]]
             assert tree is not None
-            tree._prefix = prefix[i]
             for _ in range(64):
                 wrong = bad[i]
                 if not wrong.any():
                     break
-                indices[i, wrong] = tree.find(self.buffers[rows[i]].rng.random(int(wrong.sum())) * totals[i])
+                draws_again = self.buffers[rows[i]].rng.random(int(wrong.sum())) * totals[i]
+                indices[i, wrong] = tree.find(draws_again, prefix[i])
                 priorities[i] = tree.get(indices[i])
                 bad[i] = (priorities[i] <= 0.0) | (indices[i] >= sizes[i])
         return indices, priorities / totals[:, None]
@@ -235,4 +235,4 @@ class StackedReplay:
         for i, r in enumerate(rows):
             buffer = self.buffers[r]
             buffer.max_priority = max(buffer.max_priority, float(peaks[i]))
-            buffer.tree._prefix = None  # type: ignore[union-attr]
+            buffer.tree.changed()  # type: ignore[union-attr]
