@@ -148,7 +148,9 @@ def step_multiply_adds(sizes: tuple[int, ...], batch_size: int, double_q: bool =
 
 def packed_step_floor(task: dict[str, Any], algo: dict[str, Any], seeds: int, repeats: int) -> dict[str, Any]:
     """One gradient step of ``seeds`` packed models per seed, in microseconds, beside its floor: the step's
-    multiply-adds at the rate this machine's torch reaches on one large matrix product."""
+    multiply-adds at the rate this machine's torch reaches on one large matrix product. Also the same step
+    with the autograd reference network instead of the closed-form kernel, and both for one model alone
+    (what the kernel saves: where it pays)."""
     import numpy as np
     import torch as th
 
@@ -162,10 +164,16 @@ def packed_step_floor(task: dict[str, Any], algo: dict[str, Any], seeds: int, re
         model: Any = LEARNERS["pcdqn"].build({**algo, "learning_starts": 0}, env, seed, device="cpu")
         model.learn(total_timesteps=4 * model.batch_size)
         models.append(model)
-    engine = Engine.of(models)
+    engine, reference = Engine.of(models), Engine.of(models, kernel=False)
     rows, lr, betas = list(range(seeds)), np.zeros(seeds), np.full(seeds, 0.4)
     batch = models[0].batch_size
     per_seed = _microseconds(lambda: engine.train_round(rows, 1, batch, lr, betas), repeats, calls=100) / seeds
+    reference_per_seed = _microseconds(lambda: reference.train_round(rows, 1, batch, lr, betas), repeats,
+                                       calls=100) / seeds
+    one, one_reference = Engine.of(models[:1]), Engine.of(models[:1], kernel=False)
+    single = _microseconds(lambda: one.train_round([0], 1, batch, lr[:1], betas[:1]), repeats, calls=100)
+    single_reference = _microseconds(lambda: one_reference.train_round([0], 1, batch, lr[:1], betas[:1]), repeats,
+                                     calls=100)
     a, b = th.randn(512, 512), th.randn(512, 512)
     matmul_us = _microseconds(lambda: th.mm(a, b), repeats, calls=50)
     rate = 512**3 / (matmul_us * 1e-6)  # multiply-adds per second
@@ -173,7 +181,9 @@ def packed_step_floor(task: dict[str, Any], algo: dict[str, Any], seeds: int, re
     macs = step_multiply_adds(tuple(sizes), batch) if sizes else 0
     floor = macs / rate * 1e6
     return {"seeds": seeds, "batch": batch, "step_per_seed_us": per_seed, "multiply_adds": macs,
-            "gmacs_per_s": rate / 1e9, "floor_us": floor, "step_vs_floor": per_seed / floor if floor else float("nan")}
+            "gmacs_per_s": rate / 1e9, "floor_us": floor, "step_vs_floor": per_seed / floor if floor else float("nan"),
+            "reference_step_per_seed_us": reference_per_seed, "one_model_step_us": single,
+            "one_model_reference_step_us": single_reference}
 
 
 def _microseconds(fn: Callable[[], Any], repeats: int, calls: int = 400) -> float:

@@ -271,7 +271,10 @@ def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[st
             f"**{f['step_per_seed_us']:,.0f} us per seed**; the {f['multiply_adds']:,} multiply-adds it must do "
             f"(forward over s and s', the target pass, the backward) take {f['floor_us']:,.0f} us at the "
             f"{f['gmacs_per_s']:.1f} G multiply-adds/s this machine's torch reaches on one 512 x 512 product: "
-            f"the step is {f['step_vs_floor']:.1f}x its floor.",
+            f"the step is {f['step_vs_floor']:.1f}x its floor. With the autograd reference network instead of the "
+            f"closed-form kernel the step takes {f.get('reference_step_per_seed_us', float('nan')):,.0f} us per seed; "
+            f"one model alone {f.get('one_model_step_us', float('nan')):,.0f} us with the kernel, "
+            f"{f.get('one_model_reference_step_us', float('nan')):,.0f} us with the reference.",
             "",
             markdown_table([f], tuple(f)),
         ]
