@@ -296,18 +296,22 @@ def _explain_ratio(result: dict[str, Any]) -> str:
     wide_note = f" At {wide[0]['worlds']} worlds the ratio is {wide[0]['vs_sb3_dqn']:.2f}x." if wide else ""
     return (
         "PCDQN pays for its dueling head, the double-Q target's extra forward pass and the sum tree's"
-        " sampling and priority updates, which SB3's DQN does not; the ratio moves by a few hundredths"
-        " between runs." + wide_note
+        " sampling and priority updates, which SB3's DQN does not, and since the learner engine for one"
+        " autograd call per step (the loss's gradient: about 0.1 ms of fixed cost on this machine, the"
+        " breakdown's loss column); the ratio moves by a few hundredths between runs." + wide_note
     )
 
 
 def _explain_packed(result: dict[str, Any]) -> str:
     """What a pack still pays per seed."""
+    floor = result.get("floor", {})
+    where = (f" One stacked gradient step costs {floor['step_per_seed_us']:,.0f} us per seed,"
+             f" {floor['step_vs_floor']:.1f}x the multiply-adds it must do (the floor row)." if floor else "")
     return (
         "A pack pays once per step for the env, the greedy pass and the gradient step's calls, but the"
-        " matrix products of that step grow with the seeds (the floor row), and every seed still runs its"
-        " own Python bookkeeping each step (PCDQN.after_pack_step: exploration draws, episode statistics,"
-        " schedules, loss checks)."
+        " matrix products of that step grow with the seeds, and every seed still runs its own Python"
+        " bookkeeping each step (PCDQN.after_pack_step and begin/end_training: exploration draws, episode"
+        " statistics, schedules, loss checks) and its own sampling draws." + where
     )
 
 
