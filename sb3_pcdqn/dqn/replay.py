@@ -131,13 +131,13 @@ class StackedReplay:
         """Minibatches of the buffers ``rows`` (beta ``betas[i]`` for ``rows[i]``): a Batch of (len(rows), B, ...)
         tensors and the (len(rows), B) buffer indices, as each buffer's ``sample`` gives them."""
         rows = list(rows)
+        if not rows:
+            raise ValueError("sample needs at least one row")
         if self.single is not None:
-            data = self.single.sample(batch_size, beta=float(betas[0])) if rows else None
-            if data is None:
-                raise ValueError("sample needs at least one row")
-            return Batch(*(t.unsqueeze(0) for t in (data.observations, data.actions, data.next_observations,
-                                                    data.rewards, data.dones, data.discounts, data.weights))), \
-                data.indices[None, :]
+            data = self.single.sample(batch_size, beta=float(betas[0]))
+            batch = Batch(*(t.unsqueeze(0) for t in (data.observations, data.actions, data.next_observations,
+                                                     data.rewards, data.dones, data.discounts, data.weights)))
+            return batch, data.indices[None, :]
         sizes = np.array([self.buffers[r].size() for r in rows], dtype=np.int64)
         if (sizes == 0).any():
             raise ValueError("cannot sample from an empty replay buffer")
