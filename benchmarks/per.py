@@ -42,6 +42,8 @@ CAPACITIES = (10_000, 100_000, 1_000_000)
 BATCH_SIZES = (32, 64, 128, 256)
 HEADLINE_BATCH = 64  # PCDQN's default batch_size
 HEADLINE_CAPACITY = 1_000_000  # the target's case, with HEADLINE_BATCH
+TRAINING_BATCHES = (32, 64, 128)  # the batch sizes training uses: the second target is the worst of them
+FLOOR_CAPACITY, FLOOR_BATCH = 100, 1  # the per-call floor: a buffer in cache, one row
 ADD_ROWS = 1024  # one VecEnv step of 256 worlds x 4 agents
 FILL_CHUNK = 65_536
 TD_POOL = 64  # pre-generated |TD| vectors per batch size, cycled
@@ -184,6 +186,25 @@ def bench_capacity(
     return rows, add_row
 
 
+def bench_floor(seconds: float, repeats: int) -> dict[str, Any]:
+    """The cost of one call pair that does almost no work (FLOOR_BATCH rows of a FLOOR_CAPACITY buffer, all in
+    cache): what each side pays per call, whatever the batch."""
+    ours, theirs = make_buffers(FLOOR_CAPACITY)
+    td = np.ones(FLOOR_BATCH)
+
+    def ours_step() -> int:
+        ours.update_priorities(ours.sample(FLOOR_BATCH, beta=BETA).indices, td)
+        return 1
+
+    def cpprb_step() -> int:
+        theirs.update_priorities(theirs.sample(FLOOR_BATCH, beta=BETA)["indexes"], td)
+        return 1
+
+    rates = measure_alternating({"ours": ours_step, "cpprb": cpprb_step}, seconds, repeats)
+    return {"capacity": FLOOR_CAPACITY, "batch": FLOOR_BATCH, "ours_us": 1e6 / rates["ours"],
+            "cpprb_us": 1e6 / rates["cpprb"], "vs_cpprb": rates["cpprb"] / rates["ours"]}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``python -m benchmarks per``: capacities, batch sizes, ``--seconds``, ``--repeats``."""
     add_timing_arguments(parser, seconds=1.0, repeats=3)
@@ -218,8 +239,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         cases += rows
         adds.append(add_row)
 
+    floor = bench_floor(args.seconds, args.repeats)
     head_batch = HEADLINE_BATCH if HEADLINE_BATCH in batch_sizes else batch_sizes[-1]
     head = next(r for r in cases if r["capacity"] == capacities[-1] and r["batch"] == head_batch)
+    training = [r for r in cases if r["batch"] in TRAINING_BATCHES] or cases
+    worst = max(training, key=lambda r: r["vs_cpprb"])
     print(
         f"prioritized replay, microseconds per sample(batch, beta={BETA}) + update_priorities "
         f"(median of {args.repeats} x {args.seconds:g} s, alternating)"
@@ -229,12 +253,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print(f"add {ADD_ROWS} rows (one VecEnv step of 256 worlds x 4 agents) to the full buffer, microseconds")
     print_table(adds)
     print()
+    print(f"per-call floor: one sample({FLOOR_BATCH}) + update_priorities of a {FLOOR_CAPACITY}-row buffer, "
+          "microseconds")
+    print_table([floor])
+    print()
     print("notes: ours returns torch tensors (SB3-style samples: observations, actions, next_observations,")
     print("  dones, rewards, discounts, weights) plus numpy indices; cpprb returns a dict of numpy arrays")
     print("  (obs, next_obs, act, rew, done, weights, indexes). ours' add() is the SB3 VecEnv-step path that")
     print("  PCDQN calls (1024 info dicts, padding and timeouts checked); add_transitions() appends ready rows.")
     print(f"  alpha={ALPHA}, eps={PRIO_EPS:g} for both; torch threads 1; vs_cpprb = ours time / cpprb time.")
     print(f"ours / cpprb at capacity {head['capacity']:,} x batch {head['batch']}: {head['vs_cpprb']:.2f}x the time")
+    print(f"worst at batches {', '.join(map(str, TRAINING_BATCHES))}: {worst['vs_cpprb']:.2f}x the time "
+          f"(capacity {worst['capacity']:,} x batch {worst['batch']})")
     return {
         "ours_us": head["ours_us"],
         "cpprb_us": head["cpprb_us"],
@@ -246,6 +276,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "seconds": args.seconds,
         "repeats": args.repeats,
         "versions": distribution_versions(*DISTRIBUTIONS),
+        "worst_vs_cpprb": worst["vs_cpprb"],
+        "worst_capacity": worst["capacity"],
+        "worst_batch": worst["batch"],
+        "worst_batches": [b for b in TRAINING_BATCHES if b in batch_sizes],
+        "floor": floor,
         "cases": cases,
         "add_cases": adds,
     }
@@ -261,6 +296,11 @@ def section(r: dict[str, Any], results: Mapping[str, dict[str, Any]]) -> list[st
         f"{r['alpha']}.",
         "",
         markdown_table(r["cases"], ("capacity", "batch", "ours_us", "cpprb_us", "vs_cpprb")),
+        "",
+        f"Worst at the batch sizes training uses: **{r['worst_vs_cpprb']:.2f}x** ({r['worst_capacity']:,} rows x "
+        f"batch {r['worst_batch']}). Per-call floor (one `sample({r['floor']['batch']})` + `update_priorities` of "
+        f"a {r['floor']['capacity']}-row buffer, everything in cache): ours {r['floor']['ours_us']:.1f} us, "
+        f"cpprb {r['floor']['cpprb_us']:.1f} us.",
         "",
         "Adding 1,024 rows (one VecEnv step of 256 worlds x 4 agents) to the full buffer, microseconds "
         "(`add`: the VecEnv-step path PCDQN calls; `add_transitions`: ready rows, like cpprb's `add`):",
@@ -288,6 +328,24 @@ def _headline_case(result: dict[str, Any]) -> str | None:
     return f"measured at {case[0]:,} x {case[1]}; the target is for {HEADLINE_CAPACITY:,} x {HEADLINE_BATCH}"
 
 
+def _training_batches(result: dict[str, Any]) -> str | None:
+    """Why the second target does not apply: not every training batch size was measured."""
+    missing = [b for b in TRAINING_BATCHES if b not in result.get("worst_batches", ())]
+    return f"batch sizes {missing} were not measured" if missing else None
+
+
+def _floor_sentence(r: dict[str, Any]) -> str:
+    """The per-call floor behind a miss: what one call pair costs each side with almost no work."""
+    f = r["floor"]
+    return (
+        f"With almost no work ({f['batch']} row of a {f['capacity']}-row buffer) one call pair costs ours "
+        f"{f['ours_us']:.0f} us and cpprb {f['cpprb_us']:.0f} us: ours' search, gather and update are one "
+        "compiled loop each, but it returns seven torch tensors, computes the weights and priorities with "
+        "numpy's power (the numbers of the reference implementation) and makes the numpy and numba calls around "
+        "them, where cpprb returns numpy arrays from C++; at small batches that fixed cost decides."
+    )
+
+
 DECLARATION = Declaration(
     order=20,
     quick_args=("--capacity", "10000", "--seconds", "0.05", "--repeats", "1"),
@@ -302,10 +360,22 @@ DECLARATION = Declaration(
             "{:.2f}x",
             applies=_headline_case,
             explain=lambda r: (
-                f"Ours takes {r['ours_us']:.0f} us, cpprb {r['cpprb_us']:.0f} us. Ours pays a fixed"
-                " cost per call (six numpy calls per tree level in the search and six in the update,"
-                " the running sum over the tree's top level, seven torch tensors) that cpprb's C++ does not."
+                f"Ours takes {r['ours_us']:.0f} us, cpprb {r['cpprb_us']:.0f} us. " + _floor_sentence(r)
+            ),
+        ),
+        Target(
+            "worst time of sample + update_priorities against cpprb at the batch sizes training uses "
+            "(32, 64, 128), any capacity",
+            "worst_vs_cpprb",
+            "<=",
+            1.0,
+            "{:.2f}x",
+            applies=_training_batches,
+            explain=lambda r: (
+                f"The worst case is {r['worst_capacity']:,} rows x batch {r['worst_batch']}. "
+                + _floor_sentence(r)
             ),
         ),
     ),
 )
+

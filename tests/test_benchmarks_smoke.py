@@ -47,6 +47,13 @@ def test_per_benchmark_ends_with_one_json_line() -> None:
     assert (result["capacity"], result["batch_size"]) == (10_000, 64)
     assert [(c["capacity"], c["batch"]) for c in result["cases"]] == [(10_000, b) for b in (32, 64, 128, 256)]
     assert [a["capacity"] for a in result["add_cases"]] == [10_000]
+    training = [c for c in result["cases"] if c["batch"] in (32, 64, 128)]
+    worst = max(training, key=lambda c: c["vs_cpprb"])
+    assert (result["worst_capacity"], result["worst_batch"]) == (worst["capacity"], worst["batch"])
+    assert result["worst_vs_cpprb"] == worst["vs_cpprb"] and result["worst_batches"] == [32, 64, 128]
+    floor = result["floor"]
+    assert (floor["capacity"], floor["batch"]) == (100, 1) and floor["ours_us"] > 0 and floor["cpprb_us"] > 0
+    assert floor["vs_cpprb"] == pytest.approx(floor["ours_us"] / floor["cpprb_us"])
     assert all(a["ours_add_us"] > 0 and a["cpprb_add_us"] > 0 for a in result["add_cases"])
     assert {"python", "numpy", "cpu_count"} <= set(result["machine"])
 

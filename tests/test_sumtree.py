@@ -203,3 +203,27 @@ def test_tree_matches_numpy_mirror_float_values(case: tuple) -> None:
         assert ((lo <= m + tol) & (m < hi + tol)).all()
         nearest_boundary = np.abs(cums[None, :] - m[:, None]).min(axis=1)
         assert (nearest_boundary <= tol).all()
+
+
+def test_out_of_range_indices_raise_before_anything_is_written() -> None:
+    """The compiled loops check every index first: a leaf past the tree, or a row past the buffer, is an IndexError
+    and leaves the nodes and the outputs as they were (never a write outside the arrays)."""
+    from sb3_pcdqn.dqn.gather import gather_rows
+
+    tree = SumTree(5)
+    tree.update(np.arange(5), np.arange(1.0, 6.0))
+    before = tree.nodes.copy()
+    for leaves in ([0, tree.leaf0], [-1], [2, 3, 10**9]):
+        with pytest.raises(IndexError, match="out of range"):
+            tree.update(np.array(leaves), np.ones(len(leaves)))
+        np.testing.assert_array_equal(tree.nodes, before)
+    with pytest.raises(ValueError, match="2 values for 3 leaves"):
+        tree.update(np.array([0, 1, 2]), np.ones(2))
+    store = np.arange(12, dtype=np.float32).reshape(4, 3)
+    outs = (np.zeros((2, 3), np.float32), np.zeros((2, 3), np.float32), np.zeros((2, 1), np.int64),
+            np.zeros((2, 4), np.float32))
+    for bad in ([0, 4], [-1, 0]):
+        with pytest.raises(IndexError, match="out of range"):
+            gather_rows(store, store, np.zeros((4, 1), np.int64), np.zeros(4, np.float32), np.zeros(4, np.float32),
+                        np.zeros(4, np.float32), np.array(bad, np.int64), *outs)
+        assert not any(o.any() for o in outs)

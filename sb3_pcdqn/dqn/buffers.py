@@ -9,8 +9,9 @@ Prioritized mode (the proportional variant):
 - sampling P(i) = p_i / sum_k p_k, stratified: draw j of a batch of B falls in the j-th of B equal
   segments of the cumulative sum (Schaul et al., appendix B.2.1);
 - importance weights w_i = (N * P(i)) ** -beta, divided by the batch's largest weight;
-- one sum tree in a single numpy array; updates and searches walk its levels for the whole batch at
-  once (a Python loop over the ~log2(capacity) levels, never over the batch).
+- one sum tree in a single numpy array; a sample (search and gather) and a priority update are one
+  compiled loop each over the batch (numba: :mod:`sb3_pcdqn.dqn.sumtree`, :mod:`sb3_pcdqn.dqn.gather`),
+  in the arithmetic of the plain numpy implementation they replaced (tests/test_buffer_exact.py).
 
 Uniform mode (``prioritized=False``) samples uniformly with weights 1 on the same layout, so plain DQN
 and PCDQN differ only in what the flags switch.
@@ -35,6 +36,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_pcdqn.dqn.gather import draw_rows, gather_rows
 from sb3_pcdqn.dqn.sumtree import SumTree
 
 
@@ -62,6 +64,16 @@ class PrioritizedReplayBufferSamples(NamedTuple):
 
 
 _CPU = th.device("cpu")
+_ROW0 = np.zeros(1, dtype=np.int64)  # the rows argument of one buffer
+
+
+def importance_weights(probs: np.ndarray, size: int, beta: float) -> np.ndarray:
+    """w_i = (size * P(i)) ** -beta / max_j w_j, in place in ``probs`` (in-place ``**`` has the special cases of
+    ``**``)."""
+    probs *= size
+    probs **= -beta
+    probs /= np.maximum.reduce(probs)
+    return probs
 
 
 class PrioritizedReplayBuffer(ReplayBuffer):
@@ -190,55 +202,102 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             raise ValueError("cannot sample from an empty replay buffer")
         if self.tree is None:
             return self._get_samples(self.rng.integers(0, size, size=batch_size), env)
-        indices, weights = self._sample_proportional(batch_size)
-        weights *= size  # (size * probs) ** -beta / its max, in place (in-place ** has the special cases of **)
-        weights **= -beta
-        weights /= np.maximum.reduce(weights)
-        return self._get_samples(indices, env, weights)
+        if env is not None:
+            indices, weights = self._sample_proportional(batch_size)
+            weights = importance_weights(weights, size, beta)
+            return self._get_samples(indices, env, weights)
+        tree, B, C = self.tree, batch_size, self.buffer_size
+        indices, scaled = np.empty((1, B), np.int64), np.empty((1, B))
+        obs, next_obs, actions, scalars = self._outputs(B)
+        obs_rows, next_obs_rows = obs.reshape(B, -1), next_obs.reshape(B, -1)
+        storage = (self.observations.reshape(C, -1), self.next_observations.reshape(C, -1), self.actions,
+                   self.rewards, self.dones, self.discounts)
+        bad = draw_rows(tree.nodes[None], _ROW0, tree.running_sum()[None], tree.top, tree.levels_below_top,
+                        tree.leaf0, self.rng.random(B)[None], np.array((size,)), C, *storage, indices, scaled,
+                        obs_rows, next_obs_rows, actions, scalars)
+        indices, scaled = indices[0], scaled[0]
+        if bad:  # rare: draw those again, then gather every row
+            indices, probs = self.redraw(indices, size)
+            gather_rows(*storage, indices, obs_rows, next_obs_rows, actions, scalars)
+            scaled = probs * size
+        scaled **= -beta  # w = (size * P(i)) ** -beta / max_j w_j (in-place ** has the special cases of **)
+        np.divide(scaled, np.maximum.reduce(scaled), out=scalars[:, 3], casting="same_kind")
+        if self.device == _CPU:  # the arrays themselves (no copy)
+            t = th.from_numpy
+            return PrioritizedReplayBufferSamples(t(obs), t(actions), t(next_obs), t(scalars[:, 1:2]),
+                                                  t(scalars[:, 0:1]), t(scalars[:, 2:3]), t(scalars[:, 3:4]), indices)
+        return self._tensors(obs, next_obs, actions, scalars, indices)
+
+    def _storage(self) -> tuple[np.ndarray, ...]:
+        """The storage as :func:`gather_rows` reads it: (C, D) observations and next observations, the rest as is."""
+        C = self.buffer_size
+        return (self.observations.reshape(C, -1), self.next_observations.reshape(C, -1), self.actions, self.rewards,
+                self.dones, self.discounts)
+
+    def _outputs(self, B: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """New arrays for a batch of B rows: observations, next observations, actions and the (B, 4) scalars."""
+        dtype = self.observations.dtype
+        return (np.empty((B, *self.obs_shape), dtype), np.empty((B, *self.obs_shape), dtype),
+                np.empty((B, 1), np.int64), np.empty((B, 4), np.float32))
+
+    def _tensors(self, obs: np.ndarray, next_obs: np.ndarray, actions: np.ndarray, scalars: np.ndarray,
+                 indices: np.ndarray) -> PrioritizedReplayBufferSamples:
+        """The samples' tensors: on the CPU the arrays themselves (no copy), else copies on the device."""
+        t = th.from_numpy if self.device == _CPU else self.to_torch
+        return PrioritizedReplayBufferSamples(t(obs), t(actions), t(next_obs), t(scalars[:, 1:2]), t(scalars[:, 0:1]),
+                                              t(scalars[:, 2:3]), t(scalars[:, 3:4]), indices)
 
     def _sample_proportional(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
         """For each j < B the leaf of mass (j + U_j) * total / B (kept below the total), leaves that hold no row
-        drawn again (up to 64 times): the indices and their probabilities P(i) = p_i / total."""
+        drawn again (up to 64 times): the indices and their probabilities P(i) = p_i / total. (The path with a
+        ``VecNormalize``; :meth:`sample` otherwise draws and gathers in one pass, with the same numbers.)"""
         tree, size = self.tree, self.size()
         assert tree is not None
-        total, mass = tree.total, self.rng.random(batch_size)
-        mass += np.arange(batch_size, dtype=np.float64)
-        mass *= total / batch_size
-        if not mass[-1] <= (below := math.nextafter(total, 0.0)):  # masses never decrease: else none reaches total
-            np.minimum(mass, below, out=mass)
-        indices = tree.find(mass)
-        priorities = tree.nodes[tree.leaf0 :][indices]
-        if not (indices[-1] < size and np.minimum.reduce(priorities) > 0.0):  # indices never decrease either
+        total = tree.total
+        mass = (self.rng.random(batch_size) + np.arange(batch_size)) * (total / batch_size)
+        np.minimum(mass, math.nextafter(total, 0.0), out=mass)
+        return self.redraw(tree.find(mass), size)
+
+    def redraw(self, indices: np.ndarray, size: int, prefix: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Draw again (up to 64 times, uniformly over the mass, from this buffer's generator) the ``indices`` that
+        hold no row (priority 0, or >= ``size``): the indices and their probabilities p / total. ``prefix``: the
+        tree's running sum where the caller has it."""
+        tree = self.tree
+        assert tree is not None
+        prefix = tree.running_sum() if prefix is None else prefix
+        total, priorities = float(prefix[-1]), tree.get(indices)
+        bad = (priorities <= 0.0) | (indices >= size)
+        for _ in range(64):  # rounding at a segment edge can reach an empty leaf: draw those again
+            if not bad.any():
+                break
+            indices[bad] = tree.find(self.rng.random(int(bad.sum())) * total, prefix)
+            priorities = tree.get(indices)
             bad = (priorities <= 0.0) | (indices >= size)
-            for _ in range(64):  # rounding at a segment edge can reach an empty leaf: draw those again
-                if not bad.any():
-                    break
-                indices[bad] = tree.find(self.rng.random(int(bad.sum())) * total)
-                priorities = tree.get(indices)
-                bad = (priorities <= 0.0) | (indices >= size)
         return indices, priorities / total
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None,  # type: ignore[override]
                      weights: np.ndarray | None = None) -> PrioritizedReplayBufferSamples:
         """Rows ``batch_inds`` as tensors on the device with IS ``weights`` (1 if None), normalised by ``env``;
         the per-row scalars travel as one (B, 4) float32 array, each a (B, 1) view (no copy on the CPU)."""
-        obs, next_obs = self.observations.take(batch_inds, axis=0), self.next_observations.take(batch_inds, axis=0)
-        rewards, actions = self.rewards[batch_inds], self.actions.take(batch_inds, axis=0)
+        B = len(batch_inds)
+        obs, next_obs, actions, scalars = self._outputs(B)
+        gather_rows(*self._storage(), np.asarray(batch_inds, np.int64).reshape(-1), obs.reshape(B, -1),
+                    next_obs.reshape(B, -1), actions, scalars)
+        scalars[:, 3] = 1.0 if weights is None else weights
         if env is not None:
             obs, next_obs = self._normalize_obs(obs, env), self._normalize_obs(next_obs, env)  # type: ignore[assignment]
-            rewards = self._normalize_reward(rewards, env)
-        scalars = np.empty((len(batch_inds), 4), np.float32)
-        scalars[:, 0], scalars[:, 1], scalars[:, 2] = rewards, self.dones[batch_inds], self.discounts[batch_inds]
-        scalars[:, 3] = 1.0 if weights is None else weights
-        t = th.from_numpy if self.device == _CPU and env is None else self.to_torch  # the same tensors on the CPU
-        return PrioritizedReplayBufferSamples(t(obs), t(actions), t(next_obs), t(scalars[:, 1:2]), t(scalars[:, 0:1]),
-                                              t(scalars[:, 2:3]), t(scalars[:, 3:4]), batch_inds)
+            scalars[:, 0] = self._normalize_reward(scalars[:, 0], env)
+            t = self.to_torch
+            return PrioritizedReplayBufferSamples(t(obs), t(actions), t(next_obs), t(scalars[:, 1:2]),
+                                                  t(scalars[:, 0:1]), t(scalars[:, 2:3]), t(scalars[:, 3:4]),
+                                                  batch_inds)
+        return self._tensors(obs, next_obs, actions, scalars, batch_inds)
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:
         """Set p_i = (|delta_i| + prio_eps) ** alpha for the sampled rows (no-op in uniform mode)."""
         if self.tree is None:
             return
-        td = np.abs(np.asarray(td_errors, np.float64).reshape(-1))
+        td = np.abs(np.asarray(td_errors).reshape(-1), dtype=np.float64)
         priorities = td + self.prio_eps
         priorities **= self.alpha
         peak = np.maximum.reduce(priorities)  # NaN or inf if a |td| is (alpha > 0; max propagates both)

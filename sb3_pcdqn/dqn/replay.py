@@ -20,7 +20,9 @@ import numpy as np
 import torch as th
 
 from sb3_pcdqn.dqn.buffers import PrioritizedReplayBuffer
+from sb3_pcdqn.dqn.gather import draw_rows, gather_rows
 from sb3_pcdqn.dqn.heads import Batch
+from sb3_pcdqn.dqn.sumtree import running_sums, set_leaves
 
 _ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "discounts", "timeouts")
 
@@ -61,8 +63,6 @@ class StackedReplay:
             tree0 = self.trees[0]
             assert tree0 is not None
             self.leaf0, self.top, self.levels = tree0.leaf0, tree0.top, tree0.levels_below_top
-            self._flat_nodes = self.nodes.reshape(-1)
-            self._offsets = (np.arange(len(buffers), dtype=np.int64) * self.nodes.shape[1])[:, None]
 
     def store(self, rows: Sequence[int], obs: np.ndarray, next_obs: np.ndarray, actions: np.ndarray,
               rewards: np.ndarray, dones: np.ndarray, infos: Sequence[dict]) -> None:
@@ -119,13 +119,8 @@ class StackedReplay:
 
     def _set_leaves(self, seed_of: np.ndarray, where: np.ndarray, values: np.ndarray) -> None:
         """Set leaf ``where[i]`` of tree ``seed_of[i]`` to ``values[i]`` and recompute the parents above them."""
-        flat = self._flat_nodes
-        offsets = self._offsets[:, 0][seed_of]
-        node = self.leaf0 + where
-        flat[offsets + node] = values
-        for _ in range(self.levels):
-            node = node >> 1
-            flat[offsets + node] = flat[offsets + 2 * node] + flat[offsets + 2 * node + 1]
+        set_leaves(self.nodes, np.ascontiguousarray(seed_of, np.int64), np.ascontiguousarray(where, np.int64),
+                   np.ascontiguousarray(values, np.float64), self.leaf0, self.levels)
 
     def sample(self, rows: Sequence[int], batch_size: int, betas: np.ndarray) -> tuple[Batch, np.ndarray]:
         """Minibatches of the buffers ``rows`` (beta ``betas[i]`` for ``rows[i]``): a Batch of (len(rows), B, ...)
@@ -141,74 +136,49 @@ class StackedReplay:
         sizes = np.array([self.buffers[r].size() for r in rows], dtype=np.int64)
         if (sizes == 0).any():
             raise ValueError("cannot sample from an empty replay buffer")
+        R, B, first = len(rows), batch_size, self.buffers[0]
+        lines = np.asarray(rows, dtype=np.int64)
+        obs = np.empty((R * B, *first.obs_shape), first.observations.dtype)
+        next_obs, actions = np.empty_like(obs), np.empty((R * B, 1), np.int64)
+        scalars = np.empty((R * B, 4), np.float32)
+        storage = self._storage()
         if self.trees is None:
             indices = np.stack([self.buffers[r].rng.integers(0, int(size), size=batch_size)
                                 for r, size in zip(rows, sizes)])
-            weights = np.ones(indices.shape, dtype=np.float32)
+            gather_rows(*storage, (lines[:, None] * first.buffer_size + indices).reshape(-1), obs.reshape(R * B, -1),
+                        next_obs.reshape(R * B, -1), actions, scalars)
+            scalars[:, 3] = 1.0
         else:
-            indices, probs = self._proportional(rows, batch_size, sizes)
-            raw = (sizes[:, None] * probs) ** (-np.asarray(betas, dtype=np.float64)[:, None])
-            weights = (raw / raw.max(axis=1, keepdims=True)).astype(np.float32)
-        return self._batch(rows, indices, weights), indices
+            prefix = np.empty((R, self.top))
+            running_sums(self.nodes, lines, self.top, prefix)
+            draws = np.empty((R, B))
+            for i, r in enumerate(rows):  # each seed's own generator, as its buffer's sample draws
+                self.buffers[r].rng.random(out=draws[i])
+            indices, scaled = np.empty((R, B), np.int64), np.empty((R, B))
+            bad = draw_rows(self.nodes, lines, prefix, self.top, self.levels, self.leaf0, draws, sizes,
+                            first.buffer_size, *storage, indices, scaled, obs.reshape(R * B, -1),
+                            next_obs.reshape(R * B, -1), actions, scalars)
+            if bad:  # rare: each buffer's own redraws, from its own generator, then every row gathered
+                for i in range(R):
+                    indices[i], probs = self.buffers[rows[i]].redraw(indices[i], int(sizes[i]), prefix[i])
+                    scaled[i] = sizes[i] * probs
+                gather_rows(*storage, (lines[:, None] * first.buffer_size + indices).reshape(-1),
+                            obs.reshape(R * B, -1), next_obs.reshape(R * B, -1), actions, scalars)
+            raw = scaled ** (-np.asarray(betas, dtype=np.float64)[:, None])  # (size * P(i)) ** -beta
+            scalars[:, 3] = (raw / raw.max(axis=1, keepdims=True)).reshape(-1)
+        t = th.from_numpy if self.device == th.device("cpu") else (lambda a: th.as_tensor(a, device=self.device))
+        shape = (R, B)
+        columns = t(scalars).view(*shape, 4)
+        batch = Batch(t(obs).view(*shape, *first.obs_shape), t(actions).view(*shape, 1),
+                      t(next_obs).view(*shape, *first.obs_shape), columns[..., 0:1], columns[..., 1:2],
+                      columns[..., 2:3], columns[..., 3:4])
+        return batch, indices
 
-    def _proportional(self, rows: list[int], batch_size: int, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each buffer's ``_sample_proportional``, the descent through the trees done for all rows at once."""
-        assert self.trees is not None
-        top, lines = self.top, np.asarray(rows)[:, None]
-        prefix = np.cumsum(self.nodes[lines, np.arange(top, 2 * top)], axis=1)
-        totals = prefix[:, -1]
-        draws = np.empty((len(rows), batch_size))
-        for i, r in enumerate(rows):
-            self.buffers[r].rng.random(out=draws[i])
-        mass = (np.arange(batch_size) + draws) * (totals / batch_size)[:, None]
-        u = np.minimum(mass, np.nextafter(totals, 0.0)[:, None])
-        first = np.empty(u.shape, dtype=np.int64)
-        for i in range(len(rows)):
-            first[i] = np.searchsorted(prefix[i], u[i], side="right")
-        np.minimum(first, top - 1, out=first)
-        u = u - (prefix[np.arange(len(rows))[:, None], first] - self.nodes[lines, top + first])
-        np.maximum(u, 0.0, out=u)
-        node = top + first
-        flat, offsets = self._flat_nodes, self._offsets[rows]
-        for _ in range(self.levels):
-            left = 2 * node
-            left_sum = flat[offsets + left]
-            right = u >= left_sum
-            u -= left_sum * right
-            node = left + right
-        indices = node - self.leaf0
-        priorities = flat[offsets + self.leaf0 + indices]
-        bad = (priorities <= 0.0) | (indices >= sizes[:, None])
-        for i in np.flatnonzero(bad.any(axis=1)).tolist():  # rare: the buffer's own redraws, from its own generator
-            tree = self.trees[rows[i]]
-            assert tree is not None
-            for _ in range(64):
-                wrong = bad[i]
-                if not wrong.any():
-                    break
-                draws_again = self.buffers[rows[i]].rng.random(int(wrong.sum())) * totals[i]
-                indices[i, wrong] = tree.find(draws_again, prefix[i])
-                priorities[i] = tree.get(indices[i])
-                bad[i] = (priorities[i] <= 0.0) | (indices[i] >= sizes[i])
-        return indices, priorities / totals[:, None]
-
-    def _batch(self, rows: list[int], indices: np.ndarray, weights: np.ndarray) -> Batch:
-        a, (S, B) = self.arrays, indices.shape
-        flat = (np.asarray(rows, dtype=np.int64)[:, None] * self.buffers[0].buffer_size + indices).reshape(-1)
-        scalars = np.empty((S, B, 4), dtype=np.float32)
-        scalars[..., 0] = a["rewards"].reshape(-1).take(flat).reshape(S, B)
-        scalars[..., 1] = a["dones"].reshape(-1).take(flat).reshape(S, B)
-        scalars[..., 2] = a["discounts"].reshape(-1).take(flat).reshape(S, B)
-        scalars[..., 3] = weights
-        columns = th.as_tensor(scalars, device=self.device)
-
-        def rows_of(name: str) -> th.Tensor:
-            array = a[name]
-            taken = array.reshape(-1, *array.shape[2:]).take(flat, axis=0)
-            return th.as_tensor(taken.reshape(S, B, *array.shape[2:]), device=self.device)
-
-        return Batch(rows_of("observations"), rows_of("actions"), rows_of("next_observations"),
-                     columns[..., 0:1], columns[..., 1:2], columns[..., 2:3], columns[..., 3:4])
+    def _storage(self) -> tuple[np.ndarray, ...]:
+        """The shared storage as the row kernels read it: S x C rows."""
+        a, n = self.arrays, len(self.buffers) * self.buffers[0].buffer_size
+        return (a["observations"].reshape(n, -1), a["next_observations"].reshape(n, -1), a["actions"].reshape(n, 1),
+                a["rewards"].reshape(n), a["dones"].reshape(n), a["discounts"].reshape(n))
 
     def update_priorities(self, rows: Sequence[int], indices: np.ndarray, td_errors: np.ndarray) -> None:
         """Each buffer's ``update_priorities`` for its row of ``indices`` and ``td_errors`` ((len(rows), B))."""
@@ -225,12 +195,9 @@ class StackedReplay:
             self.buffers[rows[i]].update_priorities(indices[i], td[i])
         first = self.buffers[rows[0]]
         priorities = (td + first.prio_eps) ** first.alpha
-        flat, offsets = self._flat_nodes, self._offsets[rows]
-        node = self.leaf0 + np.asarray(indices, dtype=np.int64)
-        flat[offsets + node] = priorities
-        for _ in range(self.levels):
-            node >>= 1
-            flat[offsets + node] = flat[offsets + 2 * node] + flat[offsets + 2 * node + 1]
+        leaves = np.asarray(indices, dtype=np.int64)
+        set_leaves(self.nodes, np.repeat(np.asarray(rows, np.int64), leaves.shape[1]), leaves.reshape(-1),
+                   priorities.reshape(-1), self.leaf0, self.levels)
         peaks = priorities.max(axis=1)
         for i, r in enumerate(rows):
             buffer = self.buffers[r]
