@@ -164,6 +164,47 @@ def test_stacked_adam_is_torch_s_fused_adam_bit_for_bit() -> None:
         assert th.equal(a, b)
 
 
+@pytest.mark.parametrize("S", [2, 3, 10])
+def test_whole_tensor_adam_equals_adam_row_by_row(S: int) -> None:
+    """A pack's Adam steps the parameters whose rows are a multiple of ALIGN elements as whole (S, ...) tensors
+    when every row steps together: parameters, moments and step counts stay bit-identical to the row-by-row
+    update, with rows of every length (1, 3, 8, 35: the fused kernel's scalar tail; 64, 256 x 34: vectors),
+    and after a step of only some rows (row by row) and one at several rates."""
+    from sb3_pcdqn.dqn.stacked import ALIGN
+
+    shapes = [(256, 34), (256,), (1, 256), (1,), (8, 256), (8,), (3,), (5, 7), (ALIGN,)]
+    g = th.Generator().manual_seed(S)
+
+    def adam(whole: bool) -> tuple[StackedAdam, list[th.Tensor], list[th.Tensor], th.Tensor]:
+        params = [th.randn(S, *shape, generator=th.Generator().manual_seed(1)) for shape in shapes]
+        sizes = [int(np.prod(shape)) for shape in shapes]
+        bounds = np.cumsum([0, *sizes]).tolist()
+        flat = th.zeros(S, bounds[-1])  # strided column blocks of one buffer, as ModelStack lays them out
+        grads = [flat[:, a:b].view(S, *shape) for a, b, shape in zip(bounds[:-1], bounds[1:], shapes)]
+        moments = [th.zeros_like(p) for p in params], [th.zeros_like(p) for p in params]
+        table = th.zeros(S, len(shapes))
+        steps = [list(row.unbind(0)) for row in table]
+        stacked = StackedAdam(params, grads, *moments, steps, (0.9, 0.999), 1e-8, table if whole else None)
+        return stacked, params + moments[0] + moments[1], grads, table
+
+    ours, theirs = adam(True), adam(False)
+    assert ours[0].whole is not None and theirs[0].whole is None
+    everyone, rates = list(range(S)), np.full(S, 2e-3)
+    schedule = [(everyone, rates)] * 3 + [([0], rates), (everyone, rates), (everyone, rates)]
+    schedule += [(everyone, np.linspace(1e-3, 2e-3, S))] * 2
+    for rows, lr in schedule:
+        for grad_a, grad_b in zip(ours[2], theirs[2]):
+            grad_a.copy_(th.randn(grad_a.shape, generator=g) * 10.0 ** float(th.randint(-4, 2, (1,), generator=g)))
+            grad_b.copy_(grad_a)
+        ours[0].step(lr, rows)
+        theirs[0].step(lr, rows)
+        for a, b in zip(ours[1], theirs[1]):
+            assert th.equal(a, b)
+        assert th.equal(ours[3], theirs[3])
+    whole = ours[0].whole
+    assert whole is not None and [float(c) for c in whole[2]] == [3.0] * len(whole[2])  # the whole path ran 3 times
+
+
 # ------------------------------------------------------------------------------------- the binding
 def _model(**kwargs) -> PCDQN:
     env = make_minefield_vec_env(n_worlds=1, seed=0, size=8, n_agents=2, n_mines=3)

@@ -4,7 +4,8 @@ their rows in one pass.
 :class:`~sb3_pcdqn.dqn.buffers.PrioritizedReplayBuffer` (one buffer) and
 :class:`~sb3_pcdqn.dqn.replay.StackedReplay` (the buffers of S seeds in shared (S, C, ...) storage) call
 the same two loops: the storage is passed as S x C rows, ``rows[i] * capacity + index`` the row of index
-``index`` of buffer ``rows[i]``. The search is the sum tree's own (:func:`~sb3_pcdqn.dqn.sumtree.leaf_of`).
+``index`` of buffer ``rows[i]``. The search is the sum tree's own (:func:`~sb3_pcdqn.dqn.sumtree.leaf_of`,
+level by level).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from sb3_pcdqn.dqn.sumtree import leaf_of
+from sb3_pcdqn.dqn.sumtree import top_node
 
 
 @numba.njit(cache=True, nogil=True)
@@ -52,8 +53,9 @@ def draw_rows(nodes: np.ndarray, rows: np.ndarray, prefix: np.ndarray, top: int,
     """Stratified proportional draws from the sum trees ``nodes[rows[i]]`` and their rows, in one pass.
 
     Draw b of B from tree ``rows[i]`` (running sum ``prefix[i]``, total its last entry) takes the leaf of mass
-    (U_b + b) * (total / B), kept below the total, with the uniforms ``draws[i]``
-    (:func:`~sb3_pcdqn.dqn.sumtree.leaf_of`); it writes the leaf to ``indices[i, b]``, its probability times the
+    (U_b + b) * (total / B), kept below the total, with the uniforms ``draws[i]`` (the steps of
+    :func:`~sb3_pcdqn.dqn.sumtree.leaf_of`, each level for all draws at once, so that their memory reads
+    overlap); it writes the leaf to ``indices[i, b]``, its probability times the
     buffer's size, (p / total) * ``sizes[i]``, to ``scaled[i, b]`` (the base of its importance weight) and row
     ``rows[i] * capacity + leaf`` of the storage (as :func:`gather_rows`) to row ``i * B + b`` of the outputs.
     Returns how many draws reached a leaf that holds no row (priority 0, or index >= ``sizes[i]``); those rows
@@ -61,19 +63,33 @@ def draw_rows(nodes: np.ndarray, rows: np.ndarray, prefix: np.ndarray, top: int,
     for i in range(rows.shape[0]):
         if not (0 <= rows[i] < nodes.shape[0] and (rows[i] + 1) * capacity <= observations.shape[0]):
             raise IndexError("replay buffer: a row is out of range")
-    bad = 0
-    B = draws.shape[1]
-    for i in range(rows.shape[0]):
+    R, B = draws.shape
+    for i in range(R):  # the top level (a binary search in a running sum that stays in cache)
         line, running = nodes[rows[i]], prefix[i]
         total = running[top - 1]
-        below, step, base = np.nextafter(total, 0.0), total / B, rows[i] * capacity
+        below, step = np.nextafter(total, 0.0), total / B
         for b in range(B):
             u = (draws[i, b] + b) * step
             if u > below:
                 u = below
-            leaf = leaf_of(line, running, top, levels, u)
+            indices[i, b], scaled[i, b] = top_node(line, running, top, u)  # the node and the mass left in it
+    width = top
+    for _ in range(levels):  # one level for every draw before the next: the reads of a level are independent
+        width += width
+        for i in range(R):
+            line = nodes[rows[i]]
+            for b in range(B):
+                node, u = indices[i, b] * 2, scaled[i, b]
+                left = line[width + node]
+                go = u >= left
+                scaled[i, b] = u - left if go else u
+                indices[i, b] = node + 1 if go else node
+    bad = 0
+    for i in range(R):
+        line, total, base = nodes[rows[i]], prefix[i, top - 1], rows[i] * capacity
+        for b in range(B):
+            leaf = indices[i, b]
             priority = line[leaf0 + leaf]
-            indices[i, b] = leaf
             scaled[i, b] = (priority / total) * sizes[i]
             if priority <= 0.0 or leaf >= sizes[i]:
                 bad += 1

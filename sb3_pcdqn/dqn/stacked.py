@@ -27,6 +27,7 @@ import numpy as np
 import torch as th
 from torch.optim.adam import adam as adam_update
 
+ALIGN = 64  # elements: a multiple of every CPU vector width torch's fused Adam runs (8 on AVX2, 16 on AVX-512)
 _ADAM_OPTIONS_OFF = {"weight_decay": 0, "amsgrad": False, "maximize": False, "differentiable": False,
                      "decoupled_weight_decay": False}
 
@@ -58,22 +59,62 @@ class StackedAdam:
     :param exp_avg: first moments, same shapes.
     :param exp_avg_sq: second moments, same shapes.
     :param steps: ``steps[s][j]``, a 0-dim float32 tensor: row s's step count for parameter j.
+    :param table: the (S, P) tensor the ``steps`` are views of, where they are (a pack's): then a step of every
+        row at one count and one rate runs most parameters as whole (S, ...) tensors, in one fused call with
+        the same numbers (see ``ALIGN``).
     """
 
     def __init__(self, params: Sequence[th.Tensor], grads: Sequence[th.Tensor], exp_avg: Sequence[th.Tensor],
                  exp_avg_sq: Sequence[th.Tensor], steps: Sequence[Sequence[th.Tensor]],
-                 betas: tuple[float, float], eps: float) -> None:
+                 betas: tuple[float, float], eps: float, table: th.Tensor | None = None) -> None:
         S = params[0].shape[0]
         # row views made once: a view costs microseconds, and a step would otherwise make 5 x S x P of them
         self.rows = [([p[s] for p in params], [g[s] for g in grads], [m[s] for m in exp_avg],
                       [v[s] for v in exp_avg_sq], list(steps[s])) for s in range(S)]
         self.betas, self.eps = (float(betas[0]), float(betas[1])), float(eps)
+        self.whole: tuple[list[int], list[list[th.Tensor]], list[th.Tensor], th.Tensor] | None = None
+        if table is not None and S > 1 and bool((table == table[:, :1]).all()):
+            # The parameters whose rows are a whole number of ALIGN elements step as whole (S, ...) tensors
+            # when every row steps with one count and one rate: the fused kernel then treats each element as
+            # it does in the row alone (the same vector lanes; a row of another length would cross from the
+            # kernel's scalar tail into its vector loop and round differently, so those stay row by row).
+            aligned = [j for j, p in enumerate(params) if p[0].numel() % ALIGN == 0]
+            counters = [th.zeros((), dtype=th.float32, device=params[0].device) for _ in aligned]
+            self.whole = (aligned, [[t[j] for j in aligned] for t in (params, grads, exp_avg, exp_avg_sq)], counters,
+                          th.as_tensor(aligned, dtype=th.long, device=table.device))
+            self.unaligned = [j for j in range(len(params)) if j not in aligned]
+            self.table, self.counts = table, table[:, 0].tolist()
 
     def step(self, lr: np.ndarray, rows: Sequence[int]) -> None:
         """One update of ``rows``, row s at learning rate ``lr[s]`` (one kernel per distinct rate)."""
         rates = np.asarray(lr, dtype=np.float64)
+        together = (self.whole is not None and len(rows) == len(self.rows) and len(set(self.counts)) == 1
+                    and len({float(rates[s]) for s in rows}) == 1)
         with th.no_grad():
-            self._step(rates, rows)
+            if together:
+                self._step_whole(float(rates[rows[0]]))
+            else:
+                self._step(rates, rows)
+        if self.whole is not None:
+            for s in rows:
+                self.counts[s] += 1.0
+
+    def _step_whole(self, rate: float) -> None:
+        assert self.whole is not None
+        aligned, (params, grads, exp_avg, exp_avg_sq), counters, columns = self.whole
+        for counter in counters:
+            counter.fill_(self.counts[0])
+        rows = self.rows
+        # the gradients are column blocks of one (S, total) buffer: strided as whole tensors, and the fused
+        # kernel rounds strided inputs otherwise than contiguous ones, so they go in as contiguous copies
+        grads = [g.contiguous() for g in grads]
+        lists = [whole + [row[k][j] for row in rows for j in self.unaligned] for k, whole in
+                 enumerate((params, grads, exp_avg, exp_avg_sq))]
+        adam_update(lists[0], lists[1], lists[2], lists[3], [],
+                    counters + [row[4][j] for row in rows for j in self.unaligned], fused=True, amsgrad=False,
+                    beta1=self.betas[0], beta2=self.betas[1], lr=rate, weight_decay=0.0, eps=self.eps, maximize=False)
+        self.table.index_add_(1, columns, th.ones(len(rows), len(aligned), dtype=self.table.dtype,
+                                                   device=self.table.device))
 
     def _step(self, rates: np.ndarray, rows: Sequence[int]) -> None:
         for rate in sorted({float(rates[s]) for s in rows}):
@@ -115,7 +156,7 @@ class ModelStack:
     def __init__(self, online: list[th.Tensor], target: list[th.Tensor], exp_avg: list[th.Tensor],
                  exp_avg_sq: list[th.Tensor], steps: list[list[th.Tensor]], betas: tuple[float, float],
                  eps: float, optimizer: th.optim.Optimizer | None = None,
-                 params: Sequence[th.Tensor] | None = None) -> None:
+                 params: Sequence[th.Tensor] | None = None, table: th.Tensor | None = None) -> None:
         self.online, self.target, self.exp_avg, self.exp_avg_sq, self.steps = online, target, exp_avg, exp_avg_sq, steps
         self.n_models = online[0].shape[0]
         self.shapes = [tuple(p.shape[1:]) for p in online]
@@ -127,7 +168,7 @@ class ModelStack:
                       for a, b, shape in zip(bounds[:-1], bounds[1:], self.shapes)]
         #: the update: Adam on the rows, or (``optimizer`` given, S = 1) that policy's own optimizer
         self.optimizer: StackedAdam | PolicyOptimizer = (
-            StackedAdam(online, self.grads, exp_avg, exp_avg_sq, steps, betas, eps) if optimizer is None
+            StackedAdam(online, self.grads, exp_avg, exp_avg_sq, steps, betas, eps, table) if optimizer is None
             else PolicyOptimizer(optimizer, params or [], self.grads))
 
     @property
@@ -165,7 +206,7 @@ class ModelStack:
                               device=online[0].device)
         group = policies[0].optimizer.param_groups[0]
         return cls(online, target, exp_avg, exp_avg_sq, [list(row.unbind(0)) for row in table],
-                   tuple(group["betas"]), float(group["eps"]))
+                   tuple(group["betas"]), float(group["eps"]), table=table)
 
     def export(self, row: int, policy: Any) -> None:
         """Copy model ``row``'s parameters and Adam state into ``policy``'s own tensors (not views of the stack)."""

@@ -36,10 +36,9 @@ def running_sums(nodes: np.ndarray, rows: np.ndarray, top: int, out: np.ndarray)
 
 
 @numba.njit(cache=True, nogil=True)
-def leaf_of(line: np.ndarray, running: np.ndarray, top: int, levels: int, u: float) -> int:  # pragma: no cover
-    """The leaf of one tree's nodes ``line`` that holds mass u: a binary search over the top level's running sum
-    ``running`` (the first node whose running sum exceeds u, the last if none), then ``levels`` steps down, going
-    right, less the left child's sum, when u reaches it."""
+def top_node(line: np.ndarray, running: np.ndarray, top: int, u: float) -> tuple[int, float]:  # pragma: no cover
+    """The top-level node that holds mass u, by a binary search over the top level's running sum ``running`` (the
+    first node whose running sum exceeds u, the last if none), and the mass left inside it."""
     lo, hi = 0, top
     while lo < hi:
         mid = (lo + hi) >> 1
@@ -48,9 +47,17 @@ def leaf_of(line: np.ndarray, running: np.ndarray, top: int, levels: int, u: flo
         else:
             hi = mid
     node = min(lo, top - 1)
-    u -= running[node] - line[top + node]  # mass left inside the chosen top node
+    u -= running[node] - line[top + node]
     if u < 0.0:  # the float difference can overshoot by an ulp
         u = 0.0
+    return node, u
+
+
+@numba.njit(cache=True, nogil=True)
+def leaf_of(line: np.ndarray, running: np.ndarray, top: int, levels: int, u: float) -> int:  # pragma: no cover
+    """The leaf of one tree's nodes ``line`` that holds mass u: :func:`top_node`, then ``levels`` steps down, going
+    right, less the left child's sum, when u reaches it."""
+    node, u = top_node(line, running, top, u)
     width = top
     for _ in range(levels):
         node += node
