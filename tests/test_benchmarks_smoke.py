@@ -176,8 +176,8 @@ def test_all_quick_writes_the_report_and_its_json(tmp_path: Path) -> None:
     assert {"cpu_count", "python", "numpy"} <= set(document["machine"])
     statuses = {f"{t['benchmark']}.{t['key']}": t["status"] for t in document["targets"]}
     assert statuses == summary["targets"]
-    assert set(statuses) == {"env.agent_steps_per_s", "env.vs_supersuit", "per.vs_cpprb", "train.vs_sb3_dqn",
-                             "train.packed_vs_single"}
+    assert set(statuses) == {"env.agent_steps_per_s", "env.vs_supersuit", "per.vs_cpprb", "per.worst_vs_cpprb",
+                             "train.vs_sb3_dqn", "train.packed_vs_single"}
     assert statuses["per.vs_cpprb"] == "n/a"  # quick: 10,000 rows, the target is for 1,000,000
     assert all(s in ("met", "missed") for k, s in statuses.items() if k != "per.vs_cpprb")
     assert results["env"]["vs_supersuit"] > 1 and results["memory"]["nbytes_vs_raw"] >= 1
@@ -225,6 +225,7 @@ def test_every_registered_benchmark_declares_itself_and_imports_light() -> None:
         ("env", "agent_steps_per_s"),
         ("env", "vs_supersuit"),
         ("per", "vs_cpprb"),
+        ("per", "worst_vs_cpprb"),
         ("train", "vs_sb3_dqn"),
         ("train", "packed_vs_single"),
     ]
@@ -250,6 +251,11 @@ def test_report_names_a_failed_benchmark_and_its_targets() -> None:
                 "repeats": 3,
                 "cases": per_cases,
                 "add_cases": [],
+                "worst_vs_cpprb": 1.5,
+                "worst_capacity": 1_000_000,
+                "worst_batch": 64,
+                "worst_batches": [32, 64, 128],
+                "floor": {"capacity": 100, "batch": 1, "ours_us": 9.0, "cpprb_us": 6.0, "vs_cpprb": 1.5},
             },
         ),
     }
@@ -257,6 +263,7 @@ def test_report_names_a_failed_benchmark_and_its_targets() -> None:
     assert [(v["benchmark"], v["status"]) for v in verdicts] == [
         ("env", "failed"),
         ("env", "failed"),
+        ("per", "missed"),
         ("per", "missed"),
         ("train", "failed"),
         ("train", "failed"),

@@ -20,6 +20,7 @@ import json
 import os
 import random
 import resource
+import shutil
 import signal
 import sqlite3
 import subprocess
@@ -216,6 +217,22 @@ def test_smoke_grid_run_again_and_with_two_jobs_gives_the_same_bytes(reference: 
     # the runs differ from each other (the test compares something that varies with the seed)
     trials = [reference["bytes"][f"runs/{r}/trials.csv"] for r in sorted(SMOKE_RUNS)]
     assert len(set(trials)) == len(trials)
+
+
+def test_a_run_folder_missing_a_file_is_run_again(reference: dict[str, Any], tmp_path: Path) -> None:
+    """A folder with ``DONE`` but without another run file (left by a crash, a hand or a racing process) is
+    unfinished: the next grid trains it again, never a usage error, and gives the uninterrupted bytes."""
+    from sb3_pcdqn.experiments.runner import is_finished
+
+    shutil.copytree(reference["out"], tmp_path / "out")
+    run = tmp_path / "out" / "runs" / "pcdqn__seed=0"
+    for name in ("config.yaml", "trials.csv"):
+        (run / name).unlink()
+    assert not is_finished(run) and (run / "DONE").is_file()
+    done = run_cli(["grid", SMOKE_YAML, "--out", "out", "--jobs", "1", "--no-progress"], tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert {p.name for p in run.iterdir()} == RUN_FILES
+    assert _grid_bytes(tmp_path / "out") == reference["bytes"]
 
 
 # ---------------------------------------------------------------------------- SIGKILL

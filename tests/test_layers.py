@@ -152,6 +152,9 @@ PRIVATE_ATTRIBUTES_ALLOWED = {
         "the storage calls of that requeue take Optuna's internal trial id, which FrozenTrial keeps private",
     ("benchmarks/train.py", "model._n_updates"):
         "SB3's DQN counts its gradient steps only in the private _n_updates (the benchmark reports them)",
+    ("sb3_pcdqn/lifeline.py", "os._exit"):
+        "os._exit is the standard library's documented way for a child to exit at once (no atexit handlers, no "
+        "flushing of buffers inherited from the parent); the underscore is the standard library's, not private",
 }
 
 

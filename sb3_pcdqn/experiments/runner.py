@@ -10,7 +10,8 @@ A run folder holds, in the order they are written:
 ``DONE``         the completion marker, written last
 
 Every file is written to a temporary name and renamed into place, so a killed run leaves no
-truncated file, and a folder without ``DONE`` is an unfinished run that a rerun starts again. A run
+truncated file, and a folder without ``DONE`` (or without any other of these files) is an unfinished run
+that a rerun starts again. A run
 that fails (an error, not a kill) removes its folder, so nothing half-written stays behind.
 
 The learner is the run's entry of the learner registry (:mod:`.learners`).
@@ -46,8 +47,14 @@ TRIAL_COLUMNS = ("trial", "world", "steps", "arrived", "hit_mine", "collision", 
 CONFIG_MEMBER = "sb3_pcdqn.yaml"
 
 
+RUN_FILES = ("config.yaml", "trials.csv", "model.zip", "run.json", DONE)  # in the order they are written
+
+
 def is_finished(run_dir: Path) -> bool:
-    return (Path(run_dir) / DONE).is_file()
+    """Whether ``run_dir`` holds every file of a finished run (``DONE`` alone is not enough: a folder that lost
+    a file for any reason is unfinished, and the next run starts it again)."""
+    run_dir = Path(run_dir)
+    return all((run_dir / name).is_file() for name in reversed(RUN_FILES))
 
 
 def build_model(run: RunConfig, env: MinefieldVecEnv, device: str = "auto",
@@ -109,14 +116,15 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False, device: str =
 def _check_run_folder(run_dir: Path) -> None:
     """Refuse to empty a folder that is not a run folder (a mistyped ``--out`` must not delete anything).
 
-    A run folder is one with a ``config.yaml`` (written first by every run), or an empty one.
+    A run folder is one with a ``config.yaml`` (written first by every run), or one that holds nothing but
+    a run's other files (:data:`RUN_FILES`, whichever of them are there) and temporary files, or an empty one.
     """
     if not run_dir.is_dir():
         raise ValueError(f"{run_dir} exists and is not a folder; pass a new or empty run folder")
     if (run_dir / "config.yaml").is_file():
         return
     for path in run_dir.iterdir():
-        if not is_temporary(path):
+        if not (is_temporary(path) or (path.name in RUN_FILES and path.is_file())):
             raise ValueError(f"{run_dir} is not a run folder (it holds {path.name!r} and no config.yaml); pass a "
                              "new or empty run folder")
 

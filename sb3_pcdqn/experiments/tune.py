@@ -52,7 +52,8 @@ from sb3_pcdqn.experiments.runner import build_model, build_pack, pack_key
 from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_for
 from sb3_pcdqn.experiments.tune_config import TuneConfig, apply_values, load_tune
 from sb3_pcdqn.experiments.tune_report import write_outputs
-from sb3_pcdqn.experiments.workers import brief_lock, die_with_parent, folder_lock
+from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
+from sb3_pcdqn.lifeline import die_with_parent, spawning_workers
 
 MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget) diverged trials
 
@@ -308,8 +309,9 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, pr
     errors = context.SimpleQueue()
     procs = [context.Process(target=_worker_process, args=(tune_path, url, name, budget, errors, i, progress))
              for i in range(jobs)]
-    for proc in procs:
-        proc.start()
+    with spawning_workers():
+        for proc in procs:
+            proc.start()
     for proc in procs:
         proc.join()
     if not errors.empty():

@@ -2,15 +2,13 @@
 
 One process at a time works on an output folder: it holds an exclusive ``flock`` on ``OUT/.lock``,
 which the system releases when the process dies, so a killed grid or tune never leaves the folder
-locked. Worker processes ask Linux to kill them when their parent dies, so a rerun never races a
-stray worker of a killed parent.
+locked. Worker processes are tied to their parent before they import anything heavy
+(:mod:`sb3_pcdqn.lifeline`), so a rerun never races a stray worker of a killed parent.
 """
 
 from __future__ import annotations
 
 import fcntl
-import signal
-import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -47,14 +45,3 @@ def _lock(out_dir: Path, wait: bool) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
-
-
-def die_with_parent() -> None:
-    """Worker initializer: ask Linux to SIGKILL this process when its parent dies."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        try:
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except OSError:  # pragma: no cover - no libc: workers may outlive a killed parent
-            pass
