@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 from cli_helpers import CLI, run_cli
 
 from sb3_pcdqn import lifeline
@@ -25,6 +26,14 @@ PACKAGE = Path(lifeline.__file__).resolve().parent
 SMOKE_YAML = PACKAGE / "grids" / "smoke.yaml"
 SMOKE_RUNS = sorted(f"{v}__seed={s}" for v in ("pcdqn", "d3qn_per") for s in (0, 1))
 REPORT_FILES = ("intervals.csv", "summary.csv", "summary.md")
+TUNE = {  # a tune that starts two workers at once (each trial trains for about a second)
+    "name": "lifeline",
+    "env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
+    "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
+    "train": {"trials": 60, "interval": 20, "n_worlds": 2},
+    "grid": {"seed": [0]},
+    "tune": {"sampler": "random", "objective_trials": 20, "startup_trials": 2, "heartbeat_s": 60},
+}
 
 
 def _child(code: str, parent: str | None) -> subprocess.CompletedProcess[str]:
@@ -90,29 +99,39 @@ def _session(sid: int) -> list[int]:
     return alive
 
 
-@pytest.mark.slow  # ten grid starts of two workers each and two full grids: about three minutes on two cores
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc and relies on PR_SET_PDEATHSIG")
-def test_no_worker_outlives_a_grid_killed_at_any_moment_of_their_start(tmp_path: Path) -> None:
-    done = run_cli(["grid", SMOKE_YAML, "--out", "ref", "--jobs", "1", "--no-progress"], tmp_path)
-    assert done.returncode == 0, done.stderr
-    args = [*CLI, "grid", str(SMOKE_YAML), "--out", "out", "--jobs", "2", "--no-progress"]
-    moments = [0.1 + i * (3.0 - 0.1) / 9 for i in range(10)]  # after the first worker appears
+def _kill_during_worker_start(args: list[str], cwd: Path, moments: list[float]) -> None:
+    """Start ``args`` (a CLI with ``--jobs 2``) in a session of its own, SIGKILL it ``moment`` seconds after its
+    first worker appears, and check that no process of the session is alive 5 s later; for every moment."""
     for moment in moments:
-        proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 start_new_session=True)
         deadline = time.monotonic() + 60
         while not [p for p in _session(proc.pid) if p != proc.pid] and proc.poll() is None:
             assert time.monotonic() < deadline, "no worker started"
             time.sleep(0.01)
+        assert proc.poll() is None, f"{args[len(CLI)]} ended before it started a worker"
         time.sleep(moment)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         deadline = time.monotonic() + 5
         while _session(proc.pid) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert _session(proc.pid) == [], f"workers alive 5 s after the grid was killed {moment:.2f} s in"
+        assert _session(proc.pid) == [], f"workers alive 5 s after {args[len(CLI)]} was killed {moment:.2f} s in"
+
+
+@pytest.mark.slow  # ten grid starts and five tune starts of two workers each, two full grids: about two minutes
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc and relies on PR_SET_PDEATHSIG")
+def test_no_worker_outlives_a_grid_or_tune_killed_at_any_moment_of_their_start(tmp_path: Path) -> None:
+    done = run_cli(["grid", SMOKE_YAML, "--out", "ref", "--jobs", "1", "--no-progress"], tmp_path)
+    assert done.returncode == 0, done.stderr
+    moments = [0.1 + i * (3.0 - 0.1) / 9 for i in range(10)]  # after the first worker appears
+    _kill_during_worker_start([*CLI, "grid", str(SMOKE_YAML), "--out", "out", "--jobs", "2", "--no-progress"],
+                              tmp_path, moments)
     done = run_cli(["grid", SMOKE_YAML, "--out", "out", "--jobs", "2", "--no-progress"], tmp_path)
     assert done.returncode == 0, done.stderr
     names = [*(f"runs/{r}/trials.csv" for r in SMOKE_RUNS), *REPORT_FILES]
     assert {n: (tmp_path / "out" / n).read_bytes() for n in names} == {n: (tmp_path / "ref" / n).read_bytes()
                                                                       for n in names}
+    (tmp_path / "tune.yaml").write_text(yaml.safe_dump(TUNE, sort_keys=False))
+    _kill_during_worker_start([*CLI, "tune", "tune.yaml", "--out", "tuned", "--trials", "4", "--jobs", "2"],
+                              tmp_path, moments[::2])
