@@ -12,9 +12,9 @@ The public names, all importable from here:
   :func:`finished_trials` (a step's records), :func:`outcome_rates` and greedy :func:`run_trials`.
 """
 
-from sb3_pcdqn.lifeline import bind_to_parent
+from sb3_pcdqn.lifeline import bind_to_parent as _bind_to_parent
 
-bind_to_parent()  # first: a grid or tune worker is tied to its parent before the imports below (seconds)
+_bind_to_parent()  # first: a grid or tune worker is tied to its parent before the imports below (seconds)
 
 from sb3_pcdqn.dqn import PCDQN, DuelingDQNPolicy, PrioritizedReplayBuffer
 from sb3_pcdqn.envs import (

@@ -67,8 +67,10 @@ def test_the_tie_comes_before_every_other_import_of_the_package() -> None:
             if not (isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant))]  # the docstring
     first, second = body[0], body[1]
     assert isinstance(first, ast.ImportFrom) and first.module == "sb3_pcdqn.lifeline"
+    assert [alias.name for alias in first.names] == ["bind_to_parent"]
     assert isinstance(second, ast.Expr) and isinstance(second.value, ast.Call)
-    assert isinstance(second.value.func, ast.Name) and second.value.func.id == "bind_to_parent"
+    called = second.value.func
+    assert isinstance(called, ast.Name) and called.id == (first.names[0].asname or "bind_to_parent")
     imported = set()
     for node in ast.walk(ast.parse(Path(lifeline.__file__).read_text())):
         if isinstance(node, ast.Import):
