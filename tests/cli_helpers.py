@@ -17,6 +17,18 @@ CLI = [_EXE] if _EXE else [sys.executable, "-m", "sb3_pcdqn.cli"]
 """The command line that starts the CLI: the installed script, else ``python -m sb3_pcdqn.cli``."""
 
 
+def tiny_tune(name: str) -> dict[str, Any]:
+    """A tune file's contents that trains for about a second a trial (a random sampler, an 8x8 field)."""
+    return {
+        "name": name,
+        "env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
+        "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
+        "train": {"trials": 60, "interval": 20, "n_worlds": 2},
+        "grid": {"seed": [0]},
+        "tune": {"sampler": "random", "objective_trials": 20, "startup_trials": 2, "heartbeat_s": 60},
+    }
+
+
 def run_cli(args: Sequence[object], cwd: Path, timeout: float = 300, cli: Sequence[str] = CLI,
             **kwargs: Any) -> subprocess.CompletedProcess[str]:
     """``sb3-pcdqn ARGS`` (each argument through ``str``) in ``cwd``, its output captured as text.

@@ -33,7 +33,7 @@ from typing import Any
 
 import pytest
 import yaml
-from cli_helpers import CLI, run_cli
+from cli_helpers import CLI, run_cli, tiny_tune
 
 from sb3_pcdqn.experiments.files import is_temporary
 
@@ -43,14 +43,7 @@ SMOKE_RUNS = {f"{v}__seed={s}" for v in ("pcdqn", "d3qn_per") for s in (0, 1)}
 RUN_FILES = {"config.yaml", "trials.csv", "model.zip", "run.json", "DONE"}
 REPORT_FILES = ("intervals.csv", "summary.csv", "summary.md")
 KILLS = 10  # per verb, at least
-TUNE: dict[str, Any] = {
-    "name": "killtune",
-    "env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
-    "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
-    "train": {"trials": 60, "interval": 20, "n_worlds": 2},
-    "grid": {"seed": [0]},
-    "tune": {"sampler": "random", "objective_trials": 20, "startup_trials": 2, "heartbeat_s": 60},
-}
+TUNE = tiny_tune("killtune")
 TUNE_TRIALS = 3
 
 

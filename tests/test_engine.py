@@ -202,7 +202,7 @@ def test_whole_tensor_adam_equals_adam_row_by_row(S: int) -> None:
             assert th.equal(a, b)
         assert th.equal(ours[3], theirs[3])
     whole = ours[0].whole
-    assert whole is not None and [float(c) for c in whole[2]] == [3.0] * len(whole[2])  # the whole path ran 3 times
+    assert whole is not None and [float(c) for c in whole.counters] == [3.0] * len(whole.counters)  # ran 3 times
 
 
 # ------------------------------------------------------------------------------------- the binding

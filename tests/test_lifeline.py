@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from cli_helpers import CLI, run_cli
+from cli_helpers import CLI, run_cli, tiny_tune
 
 from sb3_pcdqn import lifeline
 
@@ -26,14 +26,7 @@ PACKAGE = Path(lifeline.__file__).resolve().parent
 SMOKE_YAML = PACKAGE / "grids" / "smoke.yaml"
 SMOKE_RUNS = sorted(f"{v}__seed={s}" for v in ("pcdqn", "d3qn_per") for s in (0, 1))
 REPORT_FILES = ("intervals.csv", "summary.csv", "summary.md")
-TUNE = {  # a tune that starts two workers at once (each trial trains for about a second)
-    "name": "lifeline",
-    "env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
-    "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
-    "train": {"trials": 60, "interval": 20, "n_worlds": 2},
-    "grid": {"seed": [0]},
-    "tune": {"sampler": "random", "objective_trials": 20, "startup_trials": 2, "heartbeat_s": 60},
-}
+TUNE = tiny_tune("lifeline")  # a tune that starts two workers at once
 
 
 def _child(code: str, parent: str | None) -> subprocess.CompletedProcess[str]:

@@ -37,7 +37,7 @@ from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_pcdqn.dqn.gather import draw_rows, gather_rows
-from sb3_pcdqn.dqn.sumtree import SumTree
+from sb3_pcdqn.dqn.sumtree import ROW0, SumTree
 
 
 @contextmanager
@@ -64,16 +64,14 @@ class PrioritizedReplayBufferSamples(NamedTuple):
 
 
 _CPU = th.device("cpu")
-_ROW0 = np.zeros(1, dtype=np.int64)  # the rows argument of one buffer
 
 
-def importance_weights(probs: np.ndarray, size: int, beta: float) -> np.ndarray:
-    """w_i = (size * P(i)) ** -beta / max_j w_j, in place in ``probs`` (in-place ``**`` has the special cases of
-    ``**``)."""
-    probs *= size
-    probs **= -beta
-    probs /= np.maximum.reduce(probs)
-    return probs
+def importance_weights(scaled: np.ndarray, beta: float) -> np.ndarray:
+    """w_i = (size * P(i)) ** -beta / max_j w_j from ``scaled`` = size * P(i), in place (in-place ``**`` has the
+    special cases of ``**``)."""
+    scaled **= -beta
+    scaled /= np.maximum.reduce(scaled)
+    return scaled
 
 
 class PrioritizedReplayBuffer(ReplayBuffer):
@@ -203,29 +201,21 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         if self.tree is None:
             return self._get_samples(self.rng.integers(0, size, size=batch_size), env)
         if env is not None:
-            indices, weights = self._sample_proportional(batch_size)
-            weights = importance_weights(weights, size, beta)
-            return self._get_samples(indices, env, weights)
-        tree, B, C = self.tree, batch_size, self.buffer_size
+            indices, probs = self._sample_proportional(batch_size)
+            return self._get_samples(indices, env, importance_weights(probs * size, beta))
+        tree, B = self.tree, batch_size
         indices, scaled = np.empty((1, B), np.int64), np.empty((1, B))
         obs, next_obs, actions, scalars = self._outputs(B)
-        obs_rows, next_obs_rows = obs.reshape(B, -1), next_obs.reshape(B, -1)
-        storage = (self.observations.reshape(C, -1), self.next_observations.reshape(C, -1), self.actions,
-                   self.rewards, self.dones, self.discounts)
-        bad = draw_rows(tree.nodes[None], _ROW0, tree.running_sum()[None], tree.top, tree.levels_below_top,
-                        tree.leaf0, self.rng.random(B)[None], np.array((size,)), C, *storage, indices, scaled,
-                        obs_rows, next_obs_rows, actions, scalars)
+        obs_rows, next_obs_rows, storage = obs.reshape(B, -1), next_obs.reshape(B, -1), self._storage()
+        bad = draw_rows(tree.nodes[None], ROW0, tree.running_sum()[None], tree.top, tree.levels_below_top,
+                        tree.leaf0, self.rng.random(B)[None], np.array((size,)), self.buffer_size, *storage, indices,
+                        scaled, obs_rows, next_obs_rows, actions, scalars)
         indices, scaled = indices[0], scaled[0]
         if bad:  # rare: draw those again, then gather every row
             indices, probs = self.redraw(indices, size)
             gather_rows(*storage, indices, obs_rows, next_obs_rows, actions, scalars)
             scaled = probs * size
-        scaled **= -beta  # w = (size * P(i)) ** -beta / max_j w_j (in-place ** has the special cases of **)
-        np.divide(scaled, np.maximum.reduce(scaled), out=scalars[:, 3], casting="same_kind")
-        if self.device == _CPU:  # the arrays themselves (no copy)
-            t = th.from_numpy
-            return PrioritizedReplayBufferSamples(t(obs), t(actions), t(next_obs), t(scalars[:, 1:2]),
-                                                  t(scalars[:, 0:1]), t(scalars[:, 2:3]), t(scalars[:, 3:4]), indices)
+        scalars[:, 3] = importance_weights(scaled, beta)
         return self._tensors(obs, next_obs, actions, scalars, indices)
 
     def _storage(self) -> tuple[np.ndarray, ...]:
@@ -287,10 +277,6 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         if env is not None:
             obs, next_obs = self._normalize_obs(obs, env), self._normalize_obs(next_obs, env)  # type: ignore[assignment]
             scalars[:, 0] = self._normalize_reward(scalars[:, 0], env)
-            t = self.to_torch
-            return PrioritizedReplayBufferSamples(t(obs), t(actions), t(next_obs), t(scalars[:, 1:2]),
-                                                  t(scalars[:, 0:1]), t(scalars[:, 2:3]), t(scalars[:, 3:4]),
-                                                  batch_inds)
         return self._tensors(obs, next_obs, actions, scalars, batch_inds)
 
     def update_priorities(self, indices: np.ndarray, td_errors: np.ndarray) -> None:

@@ -141,12 +141,16 @@ class StackedReplay:
         obs = np.empty((R * B, *first.obs_shape), first.observations.dtype)
         next_obs, actions = np.empty_like(obs), np.empty((R * B, 1), np.int64)
         scalars = np.empty((R * B, 4), np.float32)
+        outputs = (obs.reshape(R * B, -1), next_obs.reshape(R * B, -1), actions, scalars)
         storage = self._storage()
+
+        def gather(indices: np.ndarray) -> None:  # rows ``indices`` of buffers ``rows`` into the outputs
+            gather_rows(*storage, (lines[:, None] * first.buffer_size + indices).reshape(-1), *outputs)
+
         if self.trees is None:
             indices = np.stack([self.buffers[r].rng.integers(0, int(size), size=batch_size)
                                 for r, size in zip(rows, sizes)])
-            gather_rows(*storage, (lines[:, None] * first.buffer_size + indices).reshape(-1), obs.reshape(R * B, -1),
-                        next_obs.reshape(R * B, -1), actions, scalars)
+            gather(indices)
             scalars[:, 3] = 1.0
         else:
             prefix = np.empty((R, self.top))
@@ -156,14 +160,12 @@ class StackedReplay:
                 self.buffers[r].rng.random(out=draws[i])
             indices, scaled = np.empty((R, B), np.int64), np.empty((R, B))
             bad = draw_rows(self.nodes, lines, prefix, self.top, self.levels, self.leaf0, draws, sizes,
-                            first.buffer_size, *storage, indices, scaled, obs.reshape(R * B, -1),
-                            next_obs.reshape(R * B, -1), actions, scalars)
+                            first.buffer_size, *storage, indices, scaled, *outputs)
             if bad:  # rare: each buffer's own redraws, from its own generator, then every row gathered
                 for i in range(R):
                     indices[i], probs = self.buffers[rows[i]].redraw(indices[i], int(sizes[i]), prefix[i])
                     scaled[i] = sizes[i] * probs
-                gather_rows(*storage, (lines[:, None] * first.buffer_size + indices).reshape(-1),
-                            obs.reshape(R * B, -1), next_obs.reshape(R * B, -1), actions, scalars)
+                gather(indices)
             raw = scaled ** (-np.asarray(betas, dtype=np.float64)[:, None])  # (size * P(i)) ** -beta
             scalars[:, 3] = (raw / raw.max(axis=1, keepdims=True)).reshape(-1)
         t = th.from_numpy if self.device == th.device("cpu") else (lambda a: th.as_tensor(a, device=self.device))

@@ -51,6 +51,28 @@ def _adam_state(optimizer: th.optim.Optimizer, param: th.Tensor) -> dict[str, th
     return state
 
 
+class _Whole:
+    """What :class:`StackedAdam` steps as whole (S, ...) tensors when every row steps together.
+
+    The parameters whose rows are a whole number of ALIGN elements: the fused kernel then treats each element
+    as it does in the row alone (the same vector lanes; a row of another length would cross from the kernel's
+    scalar tail into its vector loop and round differently, so those stay row by row, in ``row_lists``).
+    """
+
+    def __init__(self, params: Sequence[th.Tensor], grads: Sequence[th.Tensor], exp_avg: Sequence[th.Tensor],
+                 exp_avg_sq: Sequence[th.Tensor], table: th.Tensor, rows: Sequence[Sequence[list[th.Tensor]]]) -> None:
+        aligned = [j for j, p in enumerate(params) if p[0].numel() % ALIGN == 0]
+        unaligned = [j for j in range(len(params)) if j not in aligned]
+        self.params, self.grads = [params[j] for j in aligned], [grads[j] for j in aligned]
+        self.exp_avg, self.exp_avg_sq = [exp_avg[j] for j in aligned], [exp_avg_sq[j] for j in aligned]
+        #: the other parameters' row views (params, grads, moments, step counts), every row, made once
+        self.row_lists = [[row[k][j] for row in rows for j in unaligned] for k in range(5)]
+        #: the step counts the whole tensors step with, set to the rows' common count before each step
+        self.counters = [th.zeros((), dtype=th.float32, device=table.device) for _ in aligned]
+        self.table, self.columns = table, th.as_tensor(aligned, dtype=th.long, device=table.device)
+        self.ones = th.ones(len(rows), len(aligned), dtype=table.dtype, device=table.device)
+
+
 class StackedAdam:
     """Adam on the rows of (S, *shape) tensors; each row has its own step count and learning rate.
 
@@ -72,18 +94,10 @@ class StackedAdam:
         self.rows = [([p[s] for p in params], [g[s] for g in grads], [m[s] for m in exp_avg],
                       [v[s] for v in exp_avg_sq], list(steps[s])) for s in range(S)]
         self.betas, self.eps = (float(betas[0]), float(betas[1])), float(eps)
-        self.whole: tuple[list[int], list[list[th.Tensor]], list[th.Tensor], th.Tensor] | None = None
+        self.whole: _Whole | None = None
         if table is not None and S > 1 and bool((table == table[:, :1]).all()):
-            # The parameters whose rows are a whole number of ALIGN elements step as whole (S, ...) tensors
-            # when every row steps with one count and one rate: the fused kernel then treats each element as
-            # it does in the row alone (the same vector lanes; a row of another length would cross from the
-            # kernel's scalar tail into its vector loop and round differently, so those stay row by row).
-            aligned = [j for j, p in enumerate(params) if p[0].numel() % ALIGN == 0]
-            counters = [th.zeros((), dtype=th.float32, device=params[0].device) for _ in aligned]
-            self.whole = (aligned, [[t[j] for j in aligned] for t in (params, grads, exp_avg, exp_avg_sq)], counters,
-                          th.as_tensor(aligned, dtype=th.long, device=table.device))
-            self.unaligned = [j for j in range(len(params)) if j not in aligned]
-            self.table, self.counts = table, table[:, 0].tolist()
+            self.whole = _Whole(params, grads, exp_avg, exp_avg_sq, table, self.rows)
+            self.counts = table[:, 0].tolist()  # each row's step count, as the table holds it (no tensor read)
 
     def step(self, lr: np.ndarray, rows: Sequence[int]) -> None:
         """One update of ``rows``, row s at learning rate ``lr[s]`` (one kernel per distinct rate)."""
@@ -100,21 +114,18 @@ class StackedAdam:
                 self.counts[s] += 1.0
 
     def _step_whole(self, rate: float) -> None:
-        assert self.whole is not None
-        aligned, (params, grads, exp_avg, exp_avg_sq), counters, columns = self.whole
-        for counter in counters:
+        whole = self.whole
+        assert whole is not None
+        for counter in whole.counters:
             counter.fill_(self.counts[0])
-        rows = self.rows
         # the gradients are column blocks of one (S, total) buffer: strided as whole tensors, and the fused
         # kernel rounds strided inputs otherwise than contiguous ones, so they go in as contiguous copies
-        grads = [g.contiguous() for g in grads]
-        lists = [whole + [row[k][j] for row in rows for j in self.unaligned] for k, whole in
-                 enumerate((params, grads, exp_avg, exp_avg_sq))]
-        adam_update(lists[0], lists[1], lists[2], lists[3], [],
-                    counters + [row[4][j] for row in rows for j in self.unaligned], fused=True, amsgrad=False,
-                    beta1=self.betas[0], beta2=self.betas[1], lr=rate, weight_decay=0.0, eps=self.eps, maximize=False)
-        self.table.index_add_(1, columns, th.ones(len(rows), len(aligned), dtype=self.table.dtype,
-                                                   device=self.table.device))
+        grads = [g.contiguous() for g in whole.grads]
+        rest = whole.row_lists
+        adam_update(whole.params + rest[0], grads + rest[1], whole.exp_avg + rest[2], whole.exp_avg_sq + rest[3], [],
+                    whole.counters + rest[4], fused=True, amsgrad=False, beta1=self.betas[0], beta2=self.betas[1],
+                    lr=rate, weight_decay=0.0, eps=self.eps, maximize=False)
+        whole.table.index_add_(1, whole.columns, whole.ones)
 
     def _step(self, rates: np.ndarray, rows: Sequence[int]) -> None:
         for rate in sorted({float(rates[s]) for s in rows}):

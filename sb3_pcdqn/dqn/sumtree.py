@@ -19,7 +19,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-_ROW0 = np.zeros(1, dtype=np.int64)  # the rows argument of a lone tree
+ROW0 = np.zeros(1, dtype=np.int64)  # the ``rows`` argument of the loops for one tree alone
 
 
 @numba.njit(cache=True, nogil=True)
@@ -142,7 +142,7 @@ class SumTree:
             out = self.__dict__.get("_prefix_out")
             if out is None or out.ndim != 2:  # trees pickled before the array was added (or was 1-d) get one
                 out = self._prefix_out = np.empty((1, self.top))
-            running_sums(self.nodes[None], _ROW0, self.top, out)
+            running_sums(self.nodes[None], ROW0, self.top, out)
             self._prefix = out[0]
         return self._prefix
 
@@ -191,6 +191,6 @@ class SumTree:
         prefix = self.running_sum() if prefix is None else prefix
         u = np.ascontiguousarray(mass, dtype=np.float64)
         out = np.empty(u.shape, dtype=np.int64)
-        descend(self.nodes[None], _ROW0, np.ascontiguousarray(prefix, np.float64)[None], self.top,
+        descend(self.nodes[None], ROW0, np.ascontiguousarray(prefix, np.float64)[None], self.top,
                 self.levels_below_top, u.reshape(1, -1), out.reshape(1, -1))
         return out

@@ -40,7 +40,7 @@ from sb3_pcdqn.experiments.config import GridConfig, RunConfig
 from sb3_pcdqn.experiments.files import is_output_error, remove_temporaries, write_atomic
 from sb3_pcdqn.experiments.runner import is_finished, pack_key, run_one, run_pack
 from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
-from sb3_pcdqn.lifeline import die_with_parent, spawning_workers
+from sb3_pcdqn.lifeline import spawning_workers
 from sb3_pcdqn.progress import Progress
 
 
@@ -305,8 +305,7 @@ def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result
                 done(training.run_unit(unit, out))
             return
         context = multiprocessing.get_context("spawn")
-        with spawning_workers(), ProcessPoolExecutor(max_workers=jobs, mp_context=context,
-                                                     initializer=die_with_parent) as pool:
+        with spawning_workers(), ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
             futures = {pool.submit(_run_unit_in_worker, [run.to_dict() for run in unit], str(out), training): unit
                        for unit in units}
             for future in as_completed(futures):

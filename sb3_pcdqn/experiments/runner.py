@@ -11,8 +11,8 @@ A run folder holds, in the order they are written:
 
 Every file is written to a temporary name and renamed into place, so a killed run leaves no
 truncated file, and a folder without ``DONE`` (or without any other of these files) is an unfinished run
-that a rerun starts again. A run
-that fails (an error, not a kill) removes its folder, so nothing half-written stays behind.
+that a rerun starts again. A run that fails (an error, not a kill) removes its folder, so nothing
+half-written stays behind.
 
 The learner is the run's entry of the learner registry (:mod:`.learners`).
 """
@@ -54,7 +54,7 @@ def is_finished(run_dir: Path) -> bool:
     """Whether ``run_dir`` holds every file of a finished run (``DONE`` alone is not enough: a folder that lost
     a file for any reason is unfinished, and the next run starts it again)."""
     run_dir = Path(run_dir)
-    return all((run_dir / name).is_file() for name in reversed(RUN_FILES))
+    return all((run_dir / name).is_file() for name in RUN_FILES)
 
 
 def build_model(run: RunConfig, env: MinefieldVecEnv, device: str = "auto",

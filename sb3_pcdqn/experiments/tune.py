@@ -53,7 +53,7 @@ from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_
 from sb3_pcdqn.experiments.tune_config import TuneConfig, apply_values, load_tune
 from sb3_pcdqn.experiments.tune_report import write_outputs
 from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
-from sb3_pcdqn.lifeline import die_with_parent, spawning_workers
+from sb3_pcdqn.lifeline import spawning_workers
 
 MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget) diverged trials
 
@@ -323,7 +323,6 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, pr
 
 def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any, index: int,
                     progress: bool) -> None:
-    die_with_parent()
     try:
         worker(tune_path, url, name, budget, index, progress)
     except Exception as err:  # one line for the parent to raise; no traceback on the worker's stderr
