@@ -12,6 +12,8 @@ from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.records import RATE_COLUMNS, TrialRecord, finished_trials, outcome_rates
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import PCDQNError
+from sb3_pcdqn.experiments.evaluate import MAX_AGENT_STEPS
+from sb3_pcdqn.experiments.grid_file import MAX_RUNS
 from sb3_pcdqn.grids import shipped
 
 
@@ -84,6 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--no-progress", action="store_true", help="hide the progress display")
     train.add_argument("--override", action="append", default=[], metavar="FILE",
                        help="a fragment (env/algo/train, e.g. a tuning best.yaml) laid over the config")
+    _add_max_runs(train)
     _add_training_arguments(train)
 
     grid = verbs.add_parser("grid", help="run every cell x seed of a grid file, resumably, then report")
@@ -97,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     grid.add_argument("--no-progress", action="store_true", help="hide the progress display")
     grid.add_argument("--no-pack", action="store_true",
                       help="train every run in its own process (default: a cell's seeds together, same results)")
+    _add_max_runs(grid)
     _add_training_arguments(grid)
 
     tune = verbs.add_parser("tune", help="Optuna search over sigma, lambda, beta, rho, c (and RL knobs)")
@@ -107,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--storage", help="SQLAlchemy URL of a shared study (default: sqlite under --out)")
     tune.add_argument("--study", help="study name (default: the file's name)")
     tune.add_argument("--no-progress", action="store_true", help="no line per finished trial")
+    _add_max_runs(tune)
 
     report = verbs.add_parser("report", help="intervals.csv, summary.csv and plots from a grid folder")
     report.add_argument("folder", help="a grid output folder")
@@ -130,10 +135,18 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--variant", metavar="V",
                           help="with a grid file as --config: its variant (default: the file's first); it must name "
                                "one cell")
+    evaluate.add_argument("--max-agent-steps", type=_positive_int, default=MAX_AGENT_STEPS, metavar="N",
+                          help="refuse an evaluation that may take more agent-steps (trials / worlds x max_steps x "
+                               f"agents; default {MAX_AGENT_STEPS})")
     evaluate.add_argument("--trust", action="store_true",
                           help="load the zip with SB3's full loader, which unpickles it: this can run "
                                "arbitrary code, use it only for files you trust")
     return parser
+
+
+def _add_max_runs(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--max-runs", type=_positive_int, default=MAX_RUNS, metavar="N",
+                        help=f"refuse a file that expands to more runs, before expanding it (default {MAX_RUNS})")
 
 
 def _add_training_arguments(parser: argparse.ArgumentParser) -> None:
@@ -208,7 +221,7 @@ def _train(args: argparse.Namespace) -> int:
 
     device, tensorboard_log = _training_options(args)
     if args.config:
-        grid = load_grid(_config_path(args.config), overrides=tuple(args.override))
+        grid = load_grid(_config_path(args.config), overrides=tuple(args.override), max_runs=args.max_runs)
     else:
         grid = default_grid()
         if args.override:
@@ -250,7 +263,7 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from sb3_pcdqn.experiments.grid_file import load_grid
 
     device, tensorboard_log = _training_options(args)
-    grid = load_grid(_config_path(args.config), overrides=tuple(args.override))
+    grid = load_grid(_config_path(args.config), overrides=tuple(args.override), max_runs=args.max_runs)
     out = Path(args.out) if args.out else Path("reports") / grid.name
     result = run_grid(grid, out, jobs=args.jobs, progress=not args.no_progress, command=["sb3-pcdqn", *argv],
                       storage=args.storage, study_name=args.study, device=device, tensorboard_log=tensorboard_log,
@@ -267,7 +280,8 @@ def _tune(args: argparse.Namespace) -> int:
     from sb3_pcdqn.experiments.tune import run_tune
 
     result = run_tune(_config_path(args.config), args.out, n_trials=args.trials, jobs=args.jobs,
-                      storage=args.storage, study_name=args.study, progress=not args.no_progress)
+                      storage=args.storage, study_name=args.study, progress=not args.no_progress,
+                      max_runs=args.max_runs)
     print(f"{args.out}: {result['complete']} COMPLETE trials")
     if "best_value" in result:
         print(f"  best mean success {result['best_value']:.4f}: {result['best_params']}")
@@ -312,7 +326,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     result = evaluate(args.zip, trials=args.trials, seed=args.seed, csv_path=args.csv, gif_path=args.gif,
                       trust=args.trust, config=_config_path(args.config) if args.config else None,
-                      variant=args.variant)
+                      variant=args.variant, max_agent_steps=args.max_agent_steps)
     print(f"{args.zip}: {args.trials} greedy trials (seed {args.seed})")
     _print_rates(result["rates"])
     return 0

@@ -568,7 +568,23 @@ HOSTILE: dict[str, tuple[Build, str]] = {
     "policy_plain_pickle": (model_with(policy=lambda t: pickle.dumps({"w": _Touch()})),
                             r"'policy.pth' is not a PyTorch file, or a damaged one \(Unsupported operand"),
     "policy_declares_2_gib": (patched("policy.pth", 24, "<L", 2 << 30),
-                              r"'policy.pth' holds 2147483648 bytes uncompressed, more than the 1 GiB this reader"),
+                              r"'policy.pth' holds 2147483648 bytes uncompressed, more than the 1220752 bytes that "
+                              r"the config's pcdqn network can fill \(21522 weights and biases, online and target, at "
+                              r"8 bytes each, plus 1 MiB\): the config does not describe these weights"),
+    "policy_declares_more_than_its_network": (patched("policy.pth", 24, "<L", 1220753),
+                                              r"'policy.pth' holds 1220753 bytes uncompressed, more than the 1220752"),
+    "policy_larger_than_its_network": (model_with(pcdqn_config(algo__net_arch=[4]),
+                                                  policy=lambda t: {"w": torch.zeros(1 << 19, dtype=torch.float64)}),
+                                       r"'policy.pth' holds \d{7} bytes uncompressed, more than the 10\d{5} bytes that "
+                                       r"the config's pcdqn network can fill \(\d+ weights"),
+    "weights_nan": (model_with(policy=lambda t: {k: v.clone().fill_(float("nan")) if k.endswith("0.bias") else v
+                                                 for k, v in t["pcdqn"][0].policy.state_dict().items()}),
+                    r"'policy.pth' holds non-finite weights: 256 of the 256 numbers of 'q_net.q_net.trunk.0.bias' are "
+                    r"NaN or infinite \(the run diverged, or the file is damaged\); there is no policy to evaluate$"),
+    "weights_infinite": (model_with(policy=lambda t: {k: v.clone().index_fill_(0, torch.tensor([3]), float("-inf"))
+                                                      if k.endswith("value_advantage.weight") else v
+                                                      for k, v in t["pcdqn"][0].policy.state_dict().items()}),
+                         r"holds non-finite weights: 256 of the 2304 numbers of 'q_net.q_net.value_advantage.weight'"),
     "policy_declares_less_than_it_holds": (lying_size, r"'policy.pth' is damaged or unreadable \(BadZipFile: Bad CRC"),
     "policy_encrypted": (patched("policy.pth", 8, "<H", 1),
                          r"'policy.pth' is damaged or unreadable \(RuntimeError: .*encrypted"),

@@ -127,19 +127,25 @@ def test_mismatched_models_are_refused() -> None:
 
 
 # ------------------------------------------------------------------------------------------ tune
-def test_a_tune_trial_with_packed_seeds_reports_and_prunes_as_one_by_one(tmp_path, monkeypatch) -> None:
+@pytest.mark.parametrize("seeds, pack_size", [([0, 1], 16), ([0, 1, 2], 2)])  # one pack; a pack of two, then one
+def test_a_tune_trial_with_packed_seeds_reports_and_prunes_as_one_by_one(tmp_path, monkeypatch, seeds,
+                                                                        pack_size) -> None:
     """The same study (random sampler, median pruner that prunes) with packed and sequential seeds."""
     import optuna
     import yaml
 
+    from sb3_pcdqn.experiments import runner
     from sb3_pcdqn.experiments import tune as tune_module
     from sb3_pcdqn.experiments.tune_config import load_tune
+
+    monkeypatch.setattr(runner, "MAX_PACK_SEEDS", pack_size)
+    monkeypatch.setattr(tune_module, "MAX_PACK_SEEDS", pack_size)
 
     path = tmp_path / "t.yaml"
     path.write_text(yaml.safe_dump({
         "name": "packtune", "env": {"size": 8, "n_agents": 2, "n_mines": 3},
         "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
-        "train": {"trials": 40, "interval": 10, "n_worlds": 2}, "grid": {"seed": [0, 1]},
+        "train": {"trials": 40, "interval": 10, "n_worlds": 2}, "grid": {"seed": seeds},
         "search": {"env.max_steps": {"choices": [2, 40]}},
         "tune": {"sampler": "random", "pruner": "median", "seed": 0, "startup_trials": 1, "objective_trials": 20},
     }))
@@ -151,7 +157,11 @@ def test_a_tune_trial_with_packed_seeds_reports_and_prunes_as_one_by_one(tmp_pat
         study.optimize(tune_module._objective(tune, 4), n_trials=4, catch=(DivergenceError,))
         return [(t.state, t.value, t.params, t.intermediate_values) for t in study.trials]
 
+    sizes: list[int] = []
+    build_pack = tune_module.build_pack
+    monkeypatch.setattr(tune_module, "build_pack", lambda runs: sizes.append(len(runs)) or build_pack(runs))
     packed = study_table()
+    assert max(sizes) == min(len(seeds), pack_size) and (pack_size >= len(seeds) or 1 in sizes), sizes
     monkeypatch.setattr(tune_module, "pack_key", lambda run: None)
     sequential = study_table()
     assert packed == sequential

@@ -41,8 +41,12 @@ senses at most ``MAX_STEP_SENSE`` cells (sonar rays and attractor discs), takes 
 one layer (the network's layers are at most 64 of at most 4096 units, ``n_quantiles`` at most 1000:
 the grid schema's bounds). A world finishes a trial at least every ``max_steps`` steps, so ``trials``
 trials of ``n_worlds`` worlds take at most ``ceil(trials / n_worlds) * max_steps`` such steps, and the
-GIF at most 600 more (one a frame; its frames hold at most 2**26 pixels together). ``train.trials``
-and ``train.interval`` are checked but not used.
+GIF at most 600 more (one a frame; its frames hold at most 2**26 pixels together): an evaluation whose
+agent-steps (those steps times ``n_worlds * n_agents``) could exceed ``MAX_AGENT_STEPS`` (50 million;
+``max_agent_steps=``, ``--max-agent-steps`` raises it) is refused before it starts. ``train.trials``
+and ``train.interval`` are checked but not used. The zip's ``policy.pth`` is read only up to the size
+the config's network can fill (:data:`~.saved_model.MAX_POLICY_BYTES`), and weights that are not all
+finite are refused.
 
 Anything wrong with the file (not a zip, damaged, from another package, a config or weights that do
 not describe a model of this package, a config beyond those bounds) is a ``ValueError`` (a missing
@@ -66,11 +70,12 @@ from stable_baselines3.common.policies import BasePolicy
 
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.envs.records import outcome_rates
-from sb3_pcdqn.envs.render import trials_gif
+from sb3_pcdqn.envs.render import GIF_MAX_FRAMES, trials_gif
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.files import write_atomic
 from sb3_pcdqn.experiments.learners import LEARNERS
+from sb3_pcdqn.experiments.network_size import network_cost, quantiles
 from sb3_pcdqn.experiments.runner import trials_csv
 from sb3_pcdqn.experiments.saved_model import POLICY_MEMBER, SavedModel, read_config, read_model
 from sb3_pcdqn.experiments.yaml_reader import flat, show
@@ -93,6 +98,11 @@ about half a second on two CPU cores; 65536 agents through ``net_arch`` [256, 25
 MAX_STEP_UNITS = 1 << 26
 """Most numbers of one layer's output (or of the observations) over one evaluation step: 256 MiB of
 float32; 65536 agents through 1024 units fit."""
+MAX_AGENT_STEPS = 50_000_000
+"""The default budget of one evaluation in agent-steps (``max_agent_steps``, ``--max-agent-steps``): the
+most it may step, counted before it starts as ``ceil(trials / n_worlds) * max_steps`` steps of all
+``n_worlds * n_agents`` agents, plus the GIF's replay. About ten minutes on two CPU cores with 16 worlds
+of the paper's task (measured: 76,000 agent-steps a second); its 100 trials take at most 12,000."""
 
 # the names of the tensors of a network that no learner here saves, for a hint when the saved weights are
 # of another kind than the config's learner (the learners' own come from the registry): (pattern every key
@@ -153,7 +163,7 @@ def _check_capacity(saved: SavedModel, zip_path: Path) -> None:
     widths = [task.obs_dim, *kwargs["net_arch"]]
     if kwargs.get("dueling"):
         widths += kwargs["dueling_net_arch"]
-    widths.append(task.n_actions * _quantiles(kwargs))
+    widths.append(task.n_actions * quantiles(kwargs))
     needed = sum(a * b for a, b in zip(widths, widths[1:]))
     storages = {}
     for v in saved.state.values():
@@ -198,28 +208,6 @@ def _disc_cells(radius: int) -> int:
     return sum(2 * math.isqrt(radius * radius - dy * dy) + 1 for dy in range(-radius, radius + 1))
 
 
-def _network_cost(task: MinefieldConfig, kwargs: Mapping[str, Any]) -> tuple[int, int]:
-    """(multiply-adds, widest layer output) of one forward pass of one observation through the network
-    the config describes (the online network: trunk, then the Q head, the fused dueling head, or both
-    dueling streams)."""
-    trunk = [task.obs_dim, *kwargs["net_arch"]]
-    quantiles = _quantiles(kwargs)
-    out = task.n_actions * quantiles
-    heads = [[trunk[-1], out]]
-    if kwargs.get("dueling") and kwargs.get("dueling_net_arch"):
-        heads = [[trunk[-1], *kwargs["dueling_net_arch"], out], [trunk[-1], *kwargs["dueling_net_arch"], quantiles]]
-    elif kwargs.get("dueling"):
-        heads = [[trunk[-1], out + quantiles]]
-    macs = sum(a * b for chain in (trunk, *heads) for a, b in zip(chain, chain[1:]))
-    return macs, max(w for chain in (trunk, *heads) for w in chain)
-
-
-def _quantiles(kwargs: Mapping[str, Any]) -> int:
-    """Outputs per action of the configured network: ``n_quantiles`` for a distributional one (qrdqn, or
-    pcdqn with ``distributional``), else 1."""
-    return int(kwargs.get("n_quantiles", 1)) if kwargs.get("distributional", "n_quantiles" in kwargs) else 1
-
-
 def _check_n_worlds(n_worlds: Any, saved: SavedModel) -> int:
     """``n_worlds`` as an int, once the evaluation it makes is within the bounds of the module docstring."""
     if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
@@ -238,10 +226,10 @@ def _check_n_worlds(n_worlds: Any, saved: SavedModel) -> int:
             f"{slots} agents ({n_worlds} worlds of {task.n_agents}) each sensing {sensed} cells a step (8 sonar rays"
             f"{disc} of sense_range {task.sense_range}) make {slots * sensed} cells a step, more than an evaluation "
             f"senses ({MAX_STEP_SENSE}); pass fewer worlds (n_worlds), or is the config damaged?", saved.source, "env")
-    macs, widest = _network_cost(task, saved.network)
+    macs, widest = network_cost(task, saved.network)
     if slots * macs > MAX_STEP_MACS or slots * widest > MAX_STEP_UNITS:
         sizes = {k: v for k, v in saved.network.items() if k in ("net_arch", "dueling_net_arch", "n_quantiles")}
-        if _quantiles(saved.network) == 1:
+        if quantiles(saved.network) == 1:
             sizes.pop("n_quantiles", None)
         raise ConfigError(
             f"one step of {slots} agents ({n_worlds} worlds of {task.n_agents}) through the {saved.config['learner']} "
@@ -249,6 +237,31 @@ def _check_n_worlds(n_worlds: Any, saved: SavedModel) -> int:
             f"numbers, more than an evaluation computes ({MAX_STEP_MACS} multiply-adds, {MAX_STEP_UNITS} numbers); "
             "pass fewer worlds (n_worlds), or is the config damaged?", saved.source, "algo")
     return n_worlds
+
+
+def agent_steps(trials: int, n_worlds: int, task: MinefieldConfig, gif: bool = False) -> int:
+    """The most agent-steps ``trials`` greedy trials in ``n_worlds`` worlds of ``task`` may take: every world
+    ends a trial at least every ``max_steps`` steps, so ``ceil(trials / n_worlds) * max_steps`` steps of all
+    agents suffice; with ``gif``, the replay's steps more (at most one a frame:
+    :data:`~sb3_pcdqn.envs.render.GIF_MAX_FRAMES`)."""
+    steps = -(-trials // n_worlds) * task.max_steps + (GIF_MAX_FRAMES if gif else 0)
+    return steps * n_worlds * task.n_agents
+
+
+def _check_budget(trials: Any, n_worlds: int, saved: SavedModel, gif: bool, budget: Any) -> int:
+    """``trials`` as an int, once the evaluation it makes fits ``budget`` agent-steps (:func:`agent_steps`)."""
+    for name, value in (("trials", trials), ("max_agent_steps", budget)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {show(value)}")
+    task, trials = saved.task, int(trials)
+    needed = agent_steps(trials, n_worlds, task, gif)
+    if needed > budget:
+        raise ValueError(
+            f"{trials} trials in {n_worlds} worlds of {task.n_agents} agents (max_steps {task.max_steps}"
+            f"{', and the GIF' if gif else ''}) may take {needed} agent-steps, more than the evaluation budget of "
+            f"{int(budget)}; pass fewer trials, or raise the budget with --max-agent-steps N (max_agent_steps= in "
+            "Python)")
+    return trials
 
 
 def _policy(saved: SavedModel, env: Any, trust: bool, zip_path: Path) -> BasePolicy:
@@ -319,7 +332,7 @@ def load_policy(zip_path: str | os.PathLike[str], env: Any, trust: bool = False,
 def evaluate(zip_path: str | os.PathLike[str], trials: int, seed: int | None,
              csv_path: str | os.PathLike[str] | None = None, gif_path: str | os.PathLike[str] | None = None,
              trust: bool = False, n_worlds: int | None = None, config: str | os.PathLike[str] | None = None,
-             variant: str | None = None) -> dict[str, Any]:
+             variant: str | None = None, max_agent_steps: int = MAX_AGENT_STEPS) -> dict[str, Any]:
     """Greedy trials of a saved model on the env its config describes.
 
     :param zip_path: the model zip (see the module docstring for its config and how it is read).
@@ -340,15 +353,19 @@ def evaluate(zip_path: str | os.PathLike[str], trials: int, seed: int | None,
     :param config: a run's ``config.yaml`` or a grid file; it wins over the zip's own config (see
         :func:`load_policy`).
     :param variant: with a grid file as ``config``: its variant (see :func:`load_policy`).
+    :param max_agent_steps: the most agent-steps the evaluation may take (:func:`agent_steps`, counted
+        before anything runs); default :data:`MAX_AGENT_STEPS`.
     :return: ``{"rates": {outcome: share of agents}, "records": [TrialRecord, ...]}``, and with
         ``gif_path`` ``"gif"``: the trials drawn to their end, ``[{"trial", "world", "outcomes"}, ...]``
         (``trial`` and ``outcomes`` as ``index`` and ``outcomes`` of their records).
-    :raises ValueError: as :func:`load_policy`, and for a config beyond the bounds of the module docstring.
+    :raises ValueError: as :func:`load_policy`, and for a config beyond the bounds of the module docstring
+        or an evaluation beyond ``max_agent_steps``.
     :raises FileNotFoundError: there is no such file.
     """
     zip_path = Path(zip_path)
     saved = read_model(zip_path, config, variant)
     n_worlds = _check_n_worlds(n_worlds or (saved.config.get("train") or {}).get("n_worlds") or 1, saved)
+    trials = _check_budget(trials, n_worlds, saved, gif_path is not None, max_agent_steps)
     if seed is None:  # drawn here, so that the GIF's replay meets the same worlds
         seed = secrets.randbits(63)
 

@@ -5,7 +5,8 @@ report (:mod:`.report`) is written at the end. A rerun skips finished runs (thos
 starts unfinished ones again from scratch; a killed grid loses only the runs it had in flight.
 
 The unfinished seeds of a cell whose learner packs (``pcdqn`` and its variants) train together in one
-process (:func:`.runner.run_pack`): one unit of work for ``--jobs``, and the same files and bytes as
+process (:func:`.runner.run_pack`), at most :data:`.runner.MAX_PACK_SEEDS` (16) to a pack: one unit of
+work for ``--jobs``, and the same files and bytes as
 training them one by one; each seed's folder is finished the moment that seed is. ``pack=False``
 (``--no-pack``) trains every run alone.
 
@@ -38,7 +39,7 @@ import yaml
 from sb3_pcdqn.errors import ConfigError, SurplusTrial
 from sb3_pcdqn.experiments.config import GridConfig, RunConfig
 from sb3_pcdqn.experiments.files import is_output_error, remove_temporaries, write_atomic
-from sb3_pcdqn.experiments.runner import is_finished, pack_key, run_one, run_pack
+from sb3_pcdqn.experiments.runner import is_finished, pack_units, run_one, run_pack
 from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
 from sb3_pcdqn.lifeline import spawning_workers
 from sb3_pcdqn.progress import Progress
@@ -89,18 +90,9 @@ def _run_unit_in_worker(run_dicts: list[dict[str, Any]], out: str, training: _Tr
 
 def _units(todo: list[RunConfig], pack: bool) -> list[list[RunConfig]]:
     """The runs to do, as units of work: the unfinished seeds of a cell together (``pack`` and a learner that
-    packs, :func:`.runner.pack_key`), every other run alone; larger units first, else in grid order."""
-    units: list[list[RunConfig]] = []
-    packs: dict[Any, list[RunConfig]] = {}
-    for run in todo:
-        key = pack_key(run) if pack else None
-        if key is None:
-            units.append([run])
-        elif key in packs:
-            packs[key].append(run)
-        else:
-            packs[key] = [run]
-            units.append(packs[key])
+    packs), at most :data:`.runner.MAX_PACK_SEEDS` to a unit (:func:`.runner.pack_units`), every other run
+    alone; larger units first, else in grid order."""
+    units = pack_units(todo) if pack else [[run] for run in todo]
     return sorted(units, key=len, reverse=True)
 
 

@@ -29,6 +29,9 @@ Rules
       ``batch_size`` 65536, ``n_steps`` and ``n_quantiles`` 1000, at most 64 layers of at most 4096
       units, the env's own bounds, ``n_worlds`` by the cells of all worlds); seeds are below 2**32;
       grid and variant names have at most 64 characters and run ids at most 200 (they name folders).
+    - A file may expand to at most :data:`MAX_RUNS` runs (10000; ``max_runs=``, ``--max-runs N`` on
+      the command line, raises it): the count, the product of the axes' lengths, is taken from the
+      file before any run is resolved, so a file crossing large axes is refused at once.
     - Refused before anything is loaded: a file that is not a regular file or is larger than 1 MiB,
       nesting deeper than 32 levels, aliases that expand to more than 100000 values, keys that are
       lists or mappings, and tags that would construct Python objects (``!!python/...``).
@@ -53,13 +56,19 @@ TOP_KEYS = ("name", "include", "env", "algo", "train", "variants", "grid")
 FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may hold
 VARIANT_KEYS = ("learner", "env", "algo")
 MAX_NAME = 64  # characters of a grid or variant name
+MAX_RUNS = 10_000
+"""Most runs a grid file (or the grid of a train or tune file) may expand to, unless the caller raises it
+(``max_runs=``, ``--max-runs``): each run is resolved and checked when the file is read and gets a folder."""
+SHOWN_RUNS = 10**15  # run counts above this are written as "more than 10**15" (see runs_text)
 _NAME = re.compile(r"[A-Za-z0-9._-]+")
 _RELATIONAL = ("n_targets", "min_start_distance", "eps_0", "eps_max", "lambda_")
 _FOLLOWS_REWARD = ("lambda_",)  # knobs whose range depends on the reward form, which another section may set
 
 
-def load_grid(path: str | Path, overrides: tuple[str | Path, ...] = ()) -> GridConfig:
+def load_grid(path: str | Path, overrides: tuple[str | Path, ...] = (), max_runs: int = MAX_RUNS) -> GridConfig:
     """Read and validate a grid file (every run is resolved once, so any bad value surfaces here).
+
+    A file naming more than ``max_runs`` runs is refused before any run is resolved (:func:`count_runs`).
 
     ``include: FILE`` (or a list) in the file, and each of ``overrides``, name fragment files holding
     ``env``, ``algo`` and ``train`` (such as a tuning run's ``best.yaml``). Included fragments lie
@@ -68,7 +77,26 @@ def load_grid(path: str | Path, overrides: tuple[str | Path, ...] = ()) -> GridC
     """
     data, lines = read_yaml(path)
     data = merge_fragments(data, lines, str(path), overrides)
-    return parse_grid(data, source=str(path), lines=lines, default_name=Path(path).stem)
+    return parse_grid(data, source=str(path), lines=lines, default_name=Path(path).stem, max_runs=max_runs)
+
+
+def count_runs(axes: Any, n_variants: int) -> int:
+    """How many runs a ``grid`` section (as read from YAML) names, without expanding it: the product of
+    its axes' lengths, times ``n_variants`` (the variants a grid without a ``variant`` axis crosses).
+    Anything that is not an axis (a malformed section) counts as one; the count stops above
+    :data:`SHOWN_RUNS`."""
+    lengths = [len(values) for values in axes.values() if isinstance(values, list)] if isinstance(axes, dict) else []
+    if not (isinstance(axes, dict) and "variant" in axes):
+        lengths.append(n_variants)
+    n = 1
+    for length in lengths:
+        n = min(n * max(1, length), SHOWN_RUNS + 1)
+    return n
+
+
+def runs_text(n: int) -> str:
+    """A count of :func:`count_runs` in words."""
+    return "more than 10**15" if n > SHOWN_RUNS else str(n)
 
 
 def read_fragment(path: str | Path) -> dict[str, Any]:
@@ -130,8 +158,8 @@ def merge_fragments(data: Any, lines: dict[tuple[Any, ...], int], source: str,
 
 
 def parse_grid(data: Any, source: str = "<config>", lines: dict[tuple[Any, ...], int] | None = None,
-               default_name: str = "run") -> GridConfig:
-    """Validate a grid mapping (as read from YAML) into a :class:`GridConfig`."""
+               default_name: str = "run", max_runs: int = MAX_RUNS) -> GridConfig:
+    """Validate a grid mapping (as read from YAML) into a :class:`GridConfig` of at most ``max_runs`` runs."""
     lines = lines or {}
 
     def fail(message: str, *path: Any) -> ConfigError:
@@ -152,6 +180,10 @@ def parse_grid(data: Any, source: str = "<config>", lines: dict[tuple[Any, ...],
     algo = _algo_section(data.get("algo"), fail, ("algo",), learner=None)
     train = _train_section(data.get("train"), fail, ("train",))
     variants = _variants_section(data.get("variants"), fail)
+    n_runs = count_runs(data.get("grid"), len(variants))
+    if n_runs > max_runs:
+        raise fail(f"the grid expands to {runs_text(n_runs)} runs (the product of its axes' lengths), more than the "
+                   f"limit of {max_runs}; split it, or raise the limit with --max-runs N (max_runs= in Python)", "grid")
     axes = _grid_section(data.get("grid"), fail, variants)
     grid = GridConfig(name, env, algo, train, variants, axes, source, lines)
     if not grid.runs():  # pragma: no cover - every axis is non-empty

@@ -48,6 +48,9 @@ CONFIG_MEMBER = "sb3_pcdqn.yaml"
 
 
 RUN_FILES = ("config.yaml", "trials.csv", "model.zip", "run.json", DONE)  # in the order they are written
+MAX_PACK_SEEDS = 16
+"""Most seeds one pack trains together (:func:`run_pack`); more seeds of one cell make more packs. Past ten
+seeds a pack gains little speed, and each seed holds its own replay buffer in the pack's process."""
 
 
 def is_finished(run_dir: Path) -> bool:
@@ -182,10 +185,31 @@ def pack_key(run: RunConfig) -> tuple[str, str] | None:
     return run.learner, json.dumps(data, sort_keys=True, default=str)
 
 
+def pack_units(runs: list[RunConfig]) -> list[list[RunConfig]]:
+    """``runs`` in units of work: runs of one :func:`pack_key` together, in packs of at most
+    :data:`MAX_PACK_SEEDS` (in the runs' order), every run whose learner does not pack alone; units appear
+    in the order of their first run."""
+    groups: dict[Any, list[RunConfig]] = {}
+    units: list[list[RunConfig]] = []
+    for run in runs:
+        key = pack_key(run)
+        if key is None:
+            units.append([run])
+            continue
+        if key not in groups or len(groups[key]) == MAX_PACK_SEEDS:
+            groups[key] = []
+            units.append(groups[key])
+        groups[key].append(run)
+    return units
+
+
 def build_pack(runs: list[RunConfig], device: str = "auto", tensorboard_log: str | None = None) -> Any:
-    """A :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` of ``runs`` (one config, several seeds): each run's
-    model as :func:`build_model` builds it, on one env of the runs' seed groups."""
+    """A :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` of ``runs`` (one config, at most :data:`MAX_PACK_SEEDS`
+    seeds): each run's model as :func:`build_model` builds it, on one env of the runs' seed groups."""
     from sb3_pcdqn.dqn.packed import PackedPCDQN
+
+    if len(runs) > MAX_PACK_SEEDS:
+        raise ValueError(f"a pack trains at most {MAX_PACK_SEEDS} seeds, got {len(runs)}: split them (see pack_units)")
 
     first = runs[0]
     models = [build_model(run, make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env),

@@ -17,8 +17,10 @@ checks), loaded by ``yaml.safe_load`` and checked as a grid's run is.
 **Nothing is unpickled.** An SB3 zip's ``data`` member stores objects (schedules, spaces, the policy
 class, ...) as cloudpickle, and unpickling runs whatever code the file's author put there. Exactly two
 members are read (one, when a config is given by path): ``sb3_pcdqn.yaml``, as above, and
-``policy.pth``, at most 1 GiB, by ``torch.load(..., weights_only=True)``, which accepts only tensors
-and plain containers. No member is ever extracted to disk. Anything wrong with a file is a
+``policy.pth``, at most the bytes the config's network can fill (:data:`MAX_POLICY_BYTES`; checked on
+the declared size before it is read and again as it is read), by ``torch.load(..., weights_only=True)``,
+which accepts only tensors and plain containers; weights that are NaN or infinite are refused. No
+member is ever extracted to disk. Anything wrong with a file is a
 ``ValueError`` (a missing file: ``FileNotFoundError``) whose message is one line naming the file.
 """
 
@@ -43,8 +45,17 @@ import torch as th
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.config import RunConfig, check_placement
-from sb3_pcdqn.experiments.grid_file import TOP_KEYS, check_algo_value, check_train_value, load_grid
+from sb3_pcdqn.experiments.grid_file import (
+    MAX_RUNS,
+    TOP_KEYS,
+    check_algo_value,
+    check_train_value,
+    count_runs,
+    load_grid,
+    runs_text,
+)
 from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.experiments.network_size import saved_numbers
 from sb3_pcdqn.experiments.runner import CONFIG_MEMBER
 from sb3_pcdqn.experiments.yaml_reader import dotted, flat, parse_yaml, read_config_bytes, show, size_text
 
@@ -56,10 +67,13 @@ MAX_CONFIG_BYTES = 1 << 18
 """Largest config read (256 KiB; a run config takes about 1 KiB, and the safe YAML parser, pure Python,
 may take seconds on a crafted text of this size)."""
 MAX_POLICY_BYTES = 1 << 30
-"""Largest ``policy.pth`` read (1 GiB; a [256] network for 64 agents takes about 200 KiB)."""
-MAX_GRID_RUNS = 10_000
+"""Largest ``policy.pth`` read (1 GiB; a [256] network for 64 agents takes about 200 KiB). Below it, the
+config sets the limit: 8 bytes for each number of the network it describes (:func:`saved_numbers`:
+weights and biases of the online and the target network, float64 allowed) plus :data:`POLICY_SLACK`."""
+POLICY_SLACK = 1 << 20
+"""Bytes of a ``policy.pth`` beyond its numbers: the archive's records, names and alignment."""
+MAX_GRID_RUNS = MAX_RUNS
 """Most runs a grid file given as ``config`` may name (it is expanded in full, about 0.1 ms a run)."""
-_MANY_RUNS = 10**12  # runs of a grid counted no further
 
 _RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunConfig))
 _RUN_ONLY_KEYS = tuple(k for k in _RUN_KEYS if k not in TOP_KEYS)  # a mapping holding one is a run config
@@ -99,13 +113,15 @@ def open_archive(zip_path: Path) -> Iterator[zipfile.ZipFile]:
             yield archive
 
 
-def _read_member(archive: zipfile.ZipFile, name: str, limit: int, zip_path: Path) -> bytes:
-    """The bytes of member ``name``, refused unread if it declares more than ``limit`` bytes."""
+def _read_member(archive: zipfile.ZipFile, name: str, limit: int, zip_path: Path, why: str | None = None) -> bytes:
+    """The bytes of member ``name``, refused unread if it declares more than ``limit`` bytes, and refused
+    once ``limit`` bytes are read if it holds more (nothing larger is ever allocated). ``why``: the limit
+    and what exceeding it means, for the message."""
     info = archive.getinfo(name)
+    why = why or f"the {size_text(limit)} this reader accepts; the zip is damaged or not a model zip"
 
     def too_big(size: str) -> ValueError:
-        return ValueError(f"{zip_path}: member {name!r} holds {size} bytes uncompressed, more than the "
-                          f"{size_text(limit)} this reader accepts; the zip is damaged or not a model zip")
+        return ValueError(f"{zip_path}: member {name!r} holds {size} bytes uncompressed, more than {why}")
 
     if info.file_size > limit:
         raise too_big(str(info.file_size))
@@ -167,6 +183,13 @@ def _load_state(raw: bytes, zip_path: Path) -> dict[str, th.Tensor]:
         if not isinstance(key, str) or not isinstance(value, th.Tensor) or value.layout != th.strided:
             raise ValueError(f"{where} does not hold a state dict of dense tensors ({show(key)}: "
                              f"{type(value).__name__})")
+    for key, value in state.items():
+        if value.is_floating_point() or value.is_complex():
+            bad = int(value.numel() - th.isfinite(value).sum())
+            if bad:
+                raise ValueError(f"{where} holds non-finite weights: {bad} of the {value.numel()} numbers of "
+                                 f"{show(key)} are NaN or infinite (the run diverged, or the file is damaged); "
+                                 "there is no policy to evaluate")
     return dict(state)
 
 
@@ -211,27 +234,13 @@ def _given_config(path: str | os.PathLike[str] | None, variant: str | None) -> t
     return _grid_run(path, data, variant)
 
 
-def _grid_size(data: dict[Any, Any]) -> int:
-    """How many runs a grid mapping (as safe-loaded) names, counted from its axes without expanding them."""
-    grid = data.get("grid")
-    axes: dict[Any, Any] = grid if isinstance(grid, dict) else {}
-    lengths = [len(values) for values in axes.values() if isinstance(values, list)]
-    variants = data.get("variants")
-    if "variant" not in axes and isinstance(variants, dict):
-        lengths.append(len(variants))
-    n = 1
-    for length in lengths:
-        n = min(n * max(1, length), _MANY_RUNS)
-    return n
-
-
 def _grid_run(path: Path, data: dict[Any, Any], variant: str | None) -> tuple[dict[str, Any], str]:
     """The resolved run of the one cell ``variant`` names in the grid file ``path`` (``data``: its mapping)."""
-    size = _grid_size(data)
+    variants = data.get("variants")
+    size = count_runs(data.get("grid"), len(variants) if isinstance(variants, dict) else 1)
     if size > MAX_GRID_RUNS:
-        named = size if size < _MANY_RUNS else f"{_MANY_RUNS} or more"
-        raise ValueError(f"{path}: the grid names {named} runs, more than the {MAX_GRID_RUNS} a grid file given as "
-                         f"the config may name; pass the run's {FALLBACK_CONFIG} instead")
+        raise ValueError(f"{path}: the grid names {runs_text(size)} runs, more than the {MAX_GRID_RUNS} a grid "
+                         f"file given as the config may name; pass the run's {FALLBACK_CONFIG} instead")
     runs = load_grid(path).runs()
     variants = list(dict.fromkeys(r.cell["variant"] for r in runs))
     chosen = variant if variant is not None else variants[0]
@@ -362,5 +371,10 @@ def read_model(zip_path: Path, config: str | os.PathLike[str] | None = None,
         _check_policy_member(archive, zip_path)
         data, source = _given_config(config, variant) or _own_config(archive, zip_path)
         run_config, task, network = _check_config(data, source)
-        raw = _read_member(archive, POLICY_MEMBER, MAX_POLICY_BYTES, zip_path)
+        numbers = saved_numbers(task, network)
+        limit = min(MAX_POLICY_BYTES, 8 * numbers + POLICY_SLACK)
+        why = (f"the {limit} bytes that the config's {run_config['learner']} network can fill ({numbers} weights and "
+               f"biases, online and target, at 8 bytes each, plus {size_text(POLICY_SLACK)}): the config does not "
+               "describe these weights, or the zip is damaged") if limit < MAX_POLICY_BYTES else None
+        raw = _read_member(archive, POLICY_MEMBER, limit, zip_path, why)
     return SavedModel(run_config, source, task, network, _load_state(raw, zip_path))

@@ -6,8 +6,9 @@ The tune file is read by :mod:`.tune_config`; the study's outputs are written by
 Objective: the mean success over the last ``objective_trials`` training trials, averaged over the
 seeds. Every ``train.interval`` trials the success of that interval is reported (steps counted
 across the seeds in order) to the pruner (median by default). The seeds of a trial of a learner that
-packs train together in one process (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`), with the same
-results, reports and pruning as one by one.
+packs train together in one process (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`; packs of at most
+:data:`~.runner.MAX_PACK_SEEDS` seeds, one after another), with the same results, reports and pruning
+as one by one.
 
 Storage: ``sqlite:///OUT/study.db`` unless ``storage`` is given (any SQLAlchemy URL, e.g.
 PostgreSQL), so that workers on several machines join one study. Workers together run the asked
@@ -48,7 +49,8 @@ from sb3_pcdqn.dqn.trials import TrialRecorder
 from sb3_pcdqn.envs.records import finished_trials, outcome_rates
 from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, StorageError, SurplusTrial, TuneError
 from sb3_pcdqn.experiments.files import remove_temporaries
-from sb3_pcdqn.experiments.runner import build_model, build_pack, pack_key
+from sb3_pcdqn.experiments.grid_file import MAX_RUNS
+from sb3_pcdqn.experiments.runner import MAX_PACK_SEEDS, build_model, build_pack, pack_key
 from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_for
 from sb3_pcdqn.experiments.tune_config import TuneConfig, apply_values, load_tune
 from sb3_pcdqn.experiments.tune_report import write_outputs
@@ -119,23 +121,31 @@ def _packed_objective(trial: optuna.Trial, tune: TuneConfig, base: Any) -> float
     objective (all of seed 0's, then seed 1's, ...): a seed's reports wait until the seeds before it are
     done, so the trial is pruned, fails or completes exactly as it does when its seeds train one by one.
     """
-    pack = build_pack([replace(base, seed=seed) for seed in tune.seeds])
-    reports = _OrderedReports(trial, base.train.interval, base.train.trials // base.train.interval, pack.seeds)
-    pack.learn(base.train.trials, on_step=reports.step)
-    reports.step()  # seeds that finished on the last step
-    if reports.pruned:
-        raise optuna.TrialPruned(f"pruned at interval {reports.reported[reports.cursor]}")
-    if reports.error is not None:
-        _diverged(trial, tune.seeds[reports.cursor], reports.error)
-    return float(np.mean([outcome_rates(seed.records[: base.train.trials][-tune.objective_trials:])["arrived"]
-                          for seed in pack.seeds]))
+    scores = []
+    for first in range(0, len(tune.seeds), MAX_PACK_SEEDS):  # packs of at most MAX_PACK_SEEDS, one after another
+        seeds = tune.seeds[first:first + MAX_PACK_SEEDS]
+        pack = build_pack([replace(base, seed=seed) for seed in seeds])
+        reports = _OrderedReports(trial, base.train.interval, base.train.trials // base.train.interval, pack.seeds,
+                                  first)
+        pack.learn(base.train.trials, on_step=reports.step)
+        reports.step()  # seeds that finished on the last step
+        if reports.pruned:
+            raise optuna.TrialPruned(f"pruned at interval {reports.reported[reports.cursor]}")
+        if reports.error is not None:
+            _diverged(trial, seeds[reports.cursor], reports.error)
+        scores += [outcome_rates(seed.records[: base.train.trials][-tune.objective_trials:])["arrived"]
+                   for seed in pack.seeds]
+    return float(np.mean(scores))
 
 
 class _OrderedReports:
-    """Reports a pack's intervals to the trial in seed order; :meth:`step` says whether training goes on."""
+    """Reports a pack's intervals to the trial in seed order; :meth:`step` says whether training goes on.
+    ``first`` is the position of the pack's first seed among the trial's seeds (its reports' steps follow
+    those of the seeds before it)."""
 
-    def __init__(self, trial: optuna.Trial, interval: int, n_intervals: int, seeds: list[Any]) -> None:
+    def __init__(self, trial: optuna.Trial, interval: int, n_intervals: int, seeds: list[Any], first: int = 0) -> None:
         self.trial, self.interval, self.n_intervals, self.seeds = trial, interval, n_intervals, seeds
+        self.first = first
         self.reported = [0] * len(seeds)
         self.cursor = 0
         self.pruned = False
@@ -147,7 +157,7 @@ class _OrderedReports:
             while (self.reported[c] + 1) * self.interval <= len(seed.records):
                 k = self.reported[c] = self.reported[c] + 1
                 success = outcome_rates(seed.records[(k - 1) * self.interval:k * self.interval])["arrived"]
-                self.trial.report(success, c * self.n_intervals + k - 1)
+                self.trial.report(success, (self.first + c) * self.n_intervals + k - 1)
                 if self.trial.should_prune():
                     self.pruned = True
                     return False
@@ -206,11 +216,13 @@ def sampler_seed(tune: TuneConfig, index: int, existing: int) -> int:
     return int(np.random.SeedSequence(entropy).generate_state(1)[0])
 
 
-def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0, progress: bool = False) -> int:
+def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0, progress: bool = False,
+           max_runs: int = MAX_RUNS) -> int:
     """Run trials of the study until it holds ``budget`` COMPLETE trials; returns how many this ran.
 
     ``index`` numbers the worker processes of one ``tune`` call (see :func:`sampler_seed`); with
-    ``progress`` each trial this worker finishes is one line on stderr (:func:`trial_line`).
+    ``progress`` each trial this worker finishes is one line on stderr (:func:`trial_line`);
+    ``max_runs`` is the tune file's run limit (:func:`~.tune_config.load_tune`).
     """
     import torch
 
@@ -218,7 +230,7 @@ def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0,
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # a surplus trial is an expected FAIL, not news
     import sqlalchemy.exc
 
-    tune = load_tune(tune_path)
+    tune = load_tune(tune_path, max_runs)
     try:
         study = _study(tune, storage, name)
         study.sampler = _sampler(tune, sampler_seed(tune, index, len(study.get_trials(deepcopy=False))))
@@ -274,9 +286,13 @@ def _count(study: optuna.Study, state: optuna.trial.TrialState) -> int:
 
 
 def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, jobs: int = 1,
-             storage: str | None = None, study_name: str | None = None, progress: bool = True) -> dict[str, Any]:
-    """Optimise the study with ``jobs`` local workers until it has ``n_trials`` COMPLETE trials; write outputs."""
-    tune = load_tune(tune_path)
+             storage: str | None = None, study_name: str | None = None, progress: bool = True,
+             max_runs: int = MAX_RUNS) -> dict[str, Any]:
+    """Optimise the study with ``jobs`` local workers until it has ``n_trials`` COMPLETE trials; write outputs.
+
+    A tune file whose grid names more than ``max_runs`` runs (seeds) is refused before it is expanded.
+    """
+    tune = load_tune(tune_path, max_runs)
     if n_trials < 1 or jobs < 1:
         raise ConfigError("must be positive integers", key="--trials/--jobs")
     out = Path(out_dir)
@@ -295,19 +311,21 @@ def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, job
             remove_temporaries(out)
             retry_orphans(study)
         if jobs == 1:
-            worker(str(tune_path), url, name, n_trials, progress=progress)
+            worker(str(tune_path), url, name, n_trials, progress=progress, max_runs=max_runs)
         else:
-            _run_workers(jobs, str(tune_path), url, name, n_trials, progress)
+            _run_workers(jobs, str(tune_path), url, name, n_trials, progress, max_runs)
         study = optuna.load_study(study_name=name, storage=storage_for(url))
         with contextlib.nullcontext() if storage is None else brief_lock(out):
             return write_outputs(study, out, url)
 
 
-def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, progress: bool = False) -> None:
+def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, progress: bool = False,
+                 max_runs: int = MAX_RUNS) -> None:
     """``jobs`` worker processes (they die with this one); raise the first one's error, if any."""
     context = multiprocessing.get_context("spawn")
     errors = context.SimpleQueue()
-    procs = [context.Process(target=_worker_process, args=(tune_path, url, name, budget, errors, i, progress))
+    procs = [context.Process(target=_worker_process,
+                             args=(tune_path, url, name, budget, errors, i, progress, max_runs))
              for i in range(jobs)]
     with spawning_workers():
         for proc in procs:
@@ -322,9 +340,9 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, pr
 
 
 def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any, index: int,
-                    progress: bool) -> None:
+                    progress: bool, max_runs: int) -> None:
     try:
-        worker(tune_path, url, name, budget, index, progress)
+        worker(tune_path, url, name, budget, index, progress, max_runs)
     except Exception as err:  # one line for the parent to raise; no traceback on the worker's stderr
         status = err.exit_status if isinstance(err, PCDQNError) else 2 if isinstance(err, ValueError) else 1
         errors.put((str(err).splitlines()[0] if str(err) else type(err).__name__, status))

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 from sb3_pcdqn.envs.config import PAPER_SYMBOLS, MinefieldConfig, short_repr
 from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.config import MAX_SEED, GridConfig, RunConfig, check_placement, knob_of
-from sb3_pcdqn.experiments.grid_file import merge_fragments, parse_grid
+from sb3_pcdqn.experiments.grid_file import MAX_RUNS, merge_fragments, parse_grid
 from sb3_pcdqn.experiments.learners import ALGO_SCHEMA
 from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
 
@@ -93,8 +93,9 @@ class TuneConfig:
     base: RunConfig = field(default=None)  # type: ignore[assignment]
 
 
-def load_tune(path: str | Path) -> TuneConfig:
-    """Read and validate a tune file (a grid file plus ``search`` and ``tune``)."""
+def load_tune(path: str | Path, max_runs: int = MAX_RUNS) -> TuneConfig:
+    """Read and validate a tune file (a grid file plus ``search`` and ``tune``); its grid (one run a seed)
+    may name at most ``max_runs`` runs (:func:`~.grid_file.parse_grid`)."""
     source = str(path)
     data, lines = read_yaml(path)
     if not isinstance(data, dict):
@@ -102,7 +103,7 @@ def load_tune(path: str | Path) -> TuneConfig:
     data = merge_fragments(data, lines, source)
     search = data.pop("search", None)
     settings = data.pop("tune", None)
-    grid = parse_grid(data, source=source, lines=lines, default_name=Path(path).stem)
+    grid = parse_grid(data, source=source, lines=lines, default_name=Path(path).stem, max_runs=max_runs)
 
     def fail(message: str, *key: Any) -> ConfigError:
         return ConfigError(message, source, dotted(key) or None, line_of(lines, key))
