@@ -190,6 +190,10 @@ def _config_path(text: str) -> str:
 _SHIPPED = ", ".join(shipped())  # the shipped grids' names, for help texts and messages
 
 
+INCOMPLETE_STATUS = 5
+"""The exit status of a shared grid's worker that stopped with runs unfinished (see :mod:`.experiments.grid`)."""
+
+
 def _fail(verb: str, message: object, status: int) -> int:
     print(f"sb3-pcdqn {verb}: error: {message}", file=sys.stderr)
     return status
@@ -271,9 +275,14 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     print(f"{out}: {len(result.done)} runs done, {len(result.skipped)} already finished, {len(result.failed)} failed")
     for run_id, error in sorted(result.failed.items()):
         print(f"  failed {run_id}: {error}", file=sys.stderr)
+    if result.missing:
+        more = len(result.missing) - 5
+        shown = ", ".join(result.missing[:5]) + (f" and {more} more" if more > 0 else "")
+        print(f"sb3-pcdqn grid: {len(result.missing)} runs of the shared grid are unfinished ({shown}): they failed "
+              "in another worker or were retried too often; no report was written", file=sys.stderr)
     for path in result.report.values():
         print(f"  wrote {path}")
-    return 1 if result.failed else 0
+    return 1 if result.failed else INCOMPLETE_STATUS if result.missing else 0
 
 
 def _tune(args: argparse.Namespace) -> int:

@@ -18,7 +18,13 @@ Several machines share a grid through an Optuna RDB storage (``storage``, e.g. P
 shared output folder: the first worker creates the study ``grid-<name>`` and queues one WAITING trial
 per run; every worker then takes queued trials, which the storage hands out one at a time, so each
 run goes to exactly one worker. A killed worker's run goes stale by heartbeat and is queued again.
-The folder lock is then held only while grid files and the report are written.
+A worker that finds the queue empty while other workers hold runs waits for them (or for their
+heartbeats to go stale, and then takes their runs); the worker that sees the last run finish writes
+the report. A worker that stops with runs unfinished (failed in another worker, or retried too
+often) lists them in :attr:`GridResult.missing` and writes no report; the command line names them
+and exits with status 5. The folder lock is then held only while grid files and the report are
+written. A storage that fails on the way (a server lost) is one
+:class:`~sb3_pcdqn.errors.StorageError` line (:func:`~.storage.storage_faults`).
 """
 
 from __future__ import annotations
@@ -47,12 +53,14 @@ from sb3_pcdqn.progress import Progress
 
 @dataclass
 class GridResult:
-    """What a grid call did: runs skipped as finished, runs done now, runs that failed (id -> error)."""
+    """What a grid call did: runs skipped as finished, runs done now, runs that failed (id -> error), and for
+    a shared grid's worker the runs it stopped without (failed in another worker, or out of retries)."""
 
     skipped: list[str] = field(default_factory=list)
     done: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)
     report: dict[str, Any] = field(default_factory=dict)
+    missing: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -143,15 +151,51 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
                 command: list[str] | None, report: bool, training: _Training) -> GridResult:
     import optuna
 
-    from sb3_pcdqn.experiments.storage import storage_for
+    from sb3_pcdqn.experiments.storage import storage_faults, storage_for
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # a surplus trial is an expected FAIL, not news
     runs = grid.runs()
     ids = [r.run_id for r in runs]
-    rdb = storage_for(storage)
+    rdb = storage_for(storage, SHARED_HEARTBEAT_S)
+    with storage_faults(storage):  # a server lost on the way is one StorageError line
+        study = _shared_study(rdb, name, ids)
+        with brief_lock(out):
+            remove_temporaries(out)
+            _check_finished_runs(runs, out)
+            _write_grid_files(grid, out, command)
+        result = GridResult()
+        bar = Progress(len(runs), "run", desc=f"grid {grid.name} (this worker)", enabled=progress)
+        t0 = time.perf_counter()
+        objective = _shared_objective(runs, out, training, result, bar)
+        while True:
+            _take_queued_runs(study, objective, result, bar)
+            if all(is_finished(out / "runs" / i) for i in ids) or not _held_elsewhere(study):
+                break
+            time.sleep(SHARED_POLL_S)  # runs held by other workers: wait for them, or for their heartbeats to go stale
+        bar.close()
+        result.missing = [i for i in ids if not is_finished(out / "runs" / i) and i not in result.failed]
+        with brief_lock(out):
+            _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
+            if report and not result.missing and not result.failed:
+                from sb3_pcdqn.experiments.report import write_report
+
+                result.report = write_report(out)
+    return result
+
+
+SHARED_POLL_S = 2.0
+"""Seconds between a shared-grid worker's looks at runs that other workers hold."""
+SHARED_HEARTBEAT_S = 10
+"""Seconds between a shared-grid worker's heartbeats; a run's trial goes stale after three missed ones."""
+
+
+def _shared_study(rdb: Any, name: str, ids: list[str]) -> Any:
+    """The shared grid's study: created with one queued trial per run, or loaded (once the runs are queued)."""
+    import optuna
+
     try:
         study = optuna.create_study(study_name=name, storage=rdb, load_if_exists=False)
-        for i in range(len(runs)):
+        for i in range(len(ids)):
             study.enqueue_trial({"run": i})
         study.set_user_attr("run_ids", ids)
     except optuna.exceptions.DuplicatedStudyError:
@@ -161,11 +205,13 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
             time.sleep(0.5)  # the creating worker is still queueing the runs
     if study.user_attrs.get("run_ids") != ids:
         raise ConfigError(f"study {name!r} in the storage holds another grid; pass another --study", key="--study")
-    with brief_lock(out):
-        remove_temporaries(out)
-        _check_finished_runs(runs, out)
-        _write_grid_files(grid, out, command)
-    result = GridResult()
+    return study
+
+
+def _shared_objective(runs: list[RunConfig], out: Path, training: _Training, result: GridResult,
+                      bar: Progress) -> Any:
+    """The objective that trains the queued run a trial names; a surplus trial (the queue is empty) fails."""
+    import optuna
 
     def objective(trial: optuna.Trial) -> float:
         frozen = next(t for t in trial.study.get_trials(deepcopy=False) if t.number == trial.number)
@@ -186,24 +232,47 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
             bar.update(bar.done, _run_status(info))
         return 0.0
 
-    bar = Progress(len(runs), "run", desc=f"grid {grid.name} (this worker)", enabled=progress)
-    t0 = time.perf_counter()
-    taken = 0
+    return objective
+
+
+def _take_queued_runs(study: Any, objective: Any, result: GridResult, bar: Progress) -> None:
+    """Run queued trials until a trial takes no run (the queue is empty); a database error is raised."""
+    from sb3_pcdqn.experiments.storage import database_error
+
+    lost: list[BaseException] = []
+
+    def watched(trial: Any) -> float:
+        try:
+            return float(objective(trial))
+        except Exception as err:
+            if database_error(err) is not None:
+                lost.append(err)  # Optuna records the trial FAIL and goes on: raised below instead
+            raise
+
     while True:
         before = len(result.done) + len(result.skipped) + len(result.failed)
-        study.optimize(objective, n_trials=1, catch=(Exception,), gc_after_trial=False)
+        study.optimize(watched, n_trials=1, catch=(Exception,), gc_after_trial=False)
+        if lost:
+            raise lost[0]
         if len(result.done) + len(result.skipped) + len(result.failed) == before:
-            break  # the queue is empty (or the objective failed before taking a run)
-        taken += 1
-        bar.update(taken)
-    bar.close()
-    with brief_lock(out):
-        _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
-        if report and all(is_finished(out / "runs" / i) for i in ids):
-            from sb3_pcdqn.experiments.report import write_report
+            return  # the queue is empty (or the objective failed before taking a run)
+        bar.update(len(result.done) + len(result.skipped) + len(result.failed))
 
-            result.report = write_report(out)
-    return result
+
+def _held_elsewhere(study: Any) -> bool:
+    """Whether another worker holds a run of the shared grid (a queued run's trial RUNNING), or one is queued.
+
+    Trials whose heartbeat went stale are failed first, which queues their runs again (the storage's
+    retry callback)."""
+    import warnings
+
+    import optuna
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+    states = (optuna.trial.TrialState.RUNNING, optuna.trial.TrialState.WAITING)
+    return any("fixed_params" in t.system_attrs for t in study.get_trials(deepcopy=False, states=states))
 
 
 def check_finished_run(run: RunConfig, run_dir: Path) -> None:

@@ -3,9 +3,15 @@
 :func:`storage_for` opens an RDB storage with heartbeats: a trial whose worker stops beating (killed,
 or its machine gone) is failed and queued again. :func:`retry_orphans` does the same at once for a
 study that no live process can be working on (the embedded storage under the folder lock).
+:func:`storage_faults` turns a database failure met while working on a study (a server lost, a full
+disk) into one :class:`~sb3_pcdqn.errors.StorageError` line.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import optuna
 
@@ -43,6 +49,60 @@ def storage_for(url: str, heartbeat_s: int = 10) -> optuna.storages.RDBStorage:
     if any(text in reason for text in SYSTEM_FAILURES):
         raise StorageError(message) from None
     raise ConfigError(message, key=None if url.startswith("sqlite:") else "--storage") from None  # a file: the path
+
+
+def database_error(err: BaseException) -> BaseException | None:
+    """The SQLAlchemy error behind ``err``: itself, or one it was raised from or while handling (Optuna's
+    own code can fail on a lost server while it records a trial, and raise something else), else None."""
+    import sqlalchemy.exc
+
+    seen: set[int] = set()
+    cause: BaseException | None = err
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, sqlalchemy.exc.SQLAlchemyError):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
+
+
+def storage_error(url: str, err: BaseException) -> StorageError:
+    """``storage URL: failed (Kind: the database's first line)``, the password hidden."""
+    shown = hide_password(url)
+    reason = str(getattr(err, "orig", None) or err).replace(url, shown).strip().splitlines()
+    return StorageError(f"storage {shown}: failed ({type(err).__name__}: {reason[0] if reason else 'no reason given'})")
+
+
+@contextmanager
+def storage_faults(url: str) -> Iterator[None]:
+    """Inside, a database failure (a server gone, a full disk) becomes one :class:`StorageError` line; and a
+    heartbeat thread that dies of one prints nothing (the caller's next storage call reports it)."""
+    _quiet_heartbeats()
+    try:
+        yield
+    except StorageError:
+        raise
+    except Exception as err:
+        cause = database_error(err)
+        if cause is None:
+            raise
+        raise storage_error(url, cause) from None
+
+
+def _quiet_heartbeats() -> None:
+    """Route threads' uncaught database errors (Optuna's heartbeat thread) to silence; others as before."""
+    import threading
+
+    if getattr(threading.excepthook, "quiet_database_errors", False):
+        return
+    previous = threading.excepthook
+
+    def hook(args: Any) -> None:
+        if args.exc_value is None or database_error(args.exc_value) is None:
+            previous(args)
+
+    hook.quiet_database_errors = True  # type: ignore[attr-defined]
+    threading.excepthook = hook
 
 
 def hide_password(url: str) -> str:

@@ -14,10 +14,13 @@ Storage: ``sqlite:///OUT/study.db`` unless ``storage`` is given (any SQLAlchemy 
 PostgreSQL), so that workers on several machines join one study. Workers together run the asked
 number of COMPLETE trials: before it trains, a trial counts the COMPLETE trials and the RUNNING ones
 numbered below it, and if the budget is already taken it ends as FAIL with user attribute
-``surplus``. Heartbeats mark the trial of a killed worker FAIL; Optuna's
+``surplus``; the worker then waits while other workers' trials run, since one that dies leaves its
+part of the budget to the others. Heartbeats mark the trial of a killed worker FAIL; Optuna's
 ``RetryHeartbeatStaleTrialCallback`` (its name since Optuna 4.9, which deprecated
 ``RetryFailedTrialCallback``) queues it again, and the next worker to ask runs it. A trial's
-heartbeat beats every ``heartbeat_s`` seconds and goes stale after three missed beats. With the
+heartbeat beats every ``heartbeat_s`` seconds and goes stale after three missed beats. A study that
+reached its budget writes its outputs even if a local worker process died on the way (a note says
+so); a server lost on the way is one :class:`~sb3_pcdqn.errors.StorageError` line. With the
 embedded storage (no ``storage`` given) one tune process at a time works on the output folder (the
 lock of :func:`~sb3_pcdqn.experiments.workers.folder_lock`), so trials it finds RUNNING were left by
 a killed process: :func:`~sb3_pcdqn.experiments.storage.retry_orphans` fails and queues them again at
@@ -47,17 +50,18 @@ import optuna
 
 from sb3_pcdqn.dqn.trials import TrialRecorder
 from sb3_pcdqn.envs.records import finished_trials, outcome_rates
-from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, StorageError, SurplusTrial, TuneError
+from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, SurplusTrial, TuneError
 from sb3_pcdqn.experiments.files import remove_temporaries
 from sb3_pcdqn.experiments.grid_file import MAX_RUNS
 from sb3_pcdqn.experiments.runner import MAX_PACK_SEEDS, build_model, build_pack, pack_key
-from sb3_pcdqn.experiments.storage import hide_password, retry_orphans, storage_for
+from sb3_pcdqn.experiments.storage import retry_orphans, storage_faults, storage_for
 from sb3_pcdqn.experiments.tune_config import TuneConfig, apply_values, load_tune
 from sb3_pcdqn.experiments.tune_report import write_outputs
 from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
 from sb3_pcdqn.lifeline import spawning_workers
 
 MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget) diverged trials
+RUNNING_POLL_S = 1.0  # seconds between a waiting worker's looks at the trials other workers run
 
 
 # --------------------------------------------------------------------------- the objective
@@ -228,16 +232,11 @@ def worker(tune_path: str, storage: str, name: str, budget: int, index: int = 0,
 
     torch.set_num_threads(1)
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # a surplus trial is an expected FAIL, not news
-    import sqlalchemy.exc
-
     tune = load_tune(tune_path, max_runs)
-    try:
+    with storage_faults(storage):  # a full disk under an embedded study.db, a server lost: one line
         study = _study(tune, storage, name)
         study.sampler = _sampler(tune, sampler_seed(tune, index, len(study.get_trials(deepcopy=False))))
         return _work(study, _objective(tune, budget), budget, progress)
-    except sqlalchemy.exc.SQLAlchemyError as err:  # e.g. the disk under an embedded study.db is full
-        reason = str(getattr(err, "orig", None) or err).splitlines()[0]
-        raise StorageError(f"storage {hide_password(storage)}: {type(err).__name__}: {reason}") from None
 
 
 def _work(study: optuna.Study, objective: Any, budget: int, progress: bool = False) -> int:
@@ -248,7 +247,8 @@ def _work(study: optuna.Study, objective: Any, budget: int, progress: bool = Fal
                        callbacks=[lambda _, trial: mine.append(trial)])
         last = mine[-1]
         if last.user_attrs.get("surplus"):
-            break
+            _wait_for_running(study, budget)  # others hold the rest of the budget: wait until they end
+            continue
         ran += 1
         if progress:
             print(trial_line(study, last, budget), file=sys.stderr, flush=True)
@@ -257,6 +257,19 @@ def _work(study: optuna.Study, objective: Any, budget: int, progress: bool = Fal
             raise ConfigError(f"{diverged} trials of the study diverged (the last: {last.user_attrs.get('diverged')}); "
                               "narrow the search (e.g. algo.learning_rate)", key="search")
     return ran
+
+
+def _wait_for_running(study: optuna.Study, budget: int) -> None:
+    """Wait while the study has fewer than ``budget`` COMPLETE trials and others are RUNNING: until they end,
+    or their heartbeats go stale (they are then failed and queued again, for this worker to take)."""
+    import time
+    import warnings
+
+    while _count(study, optuna.trial.TrialState.COMPLETE) < budget and _count(study, optuna.trial.TrialState.RUNNING):
+        time.sleep(RUNNING_POLL_S)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            optuna.storages.fail_stale_trials(study)
 
 
 def trial_line(study: optuna.Study, trial: optuna.trial.FrozenTrial, budget: int) -> str:
@@ -305,7 +318,7 @@ def run_tune(tune_path: str | Path, out_dir: str | Path, n_trials: int = 20, job
     # With the embedded storage one tune process at a time works on a folder (and so on its study): trials
     # left RUNNING are a killed process's, failed and queued again here. With a shared storage, workers
     # share the folder too and hold the lock only to write the outputs; heartbeats retry their trials.
-    with folder_lock(out) if storage is None else contextlib.nullcontext():
+    with folder_lock(out) if storage is None else contextlib.nullcontext(), storage_faults(url):
         study = _study(tune, url, name)  # create the study once, before the workers race for it
         if storage is None:
             remove_temporaries(out)
@@ -332,11 +345,21 @@ def _run_workers(jobs: int, tune_path: str, url: str, name: str, budget: int, pr
             proc.start()
     for proc in procs:
         proc.join()
-    if not errors.empty():
-        raise TuneError(*errors.get())
-    if any(proc.exitcode for proc in procs):
-        codes = ", ".join(str(proc.exitcode) for proc in procs)
-        raise TuneError(f"a tune worker process ended abnormally (exit codes {codes})")
+    failure = errors.get() if not errors.empty() else None
+    codes = [proc.exitcode for proc in procs]
+    if failure is None and not any(codes):
+        return
+    died = failure[0] if failure else (
+        f"a tune worker process ended abnormally (exit codes {', '.join(map(str, codes))})")
+    try:
+        study = optuna.load_study(study_name=name, storage=storage_for(url))
+        complete = _count(study, optuna.trial.TrialState.COMPLETE)
+    except Exception:  # the storage itself is gone: the worker's error says so
+        complete = 0
+    if complete >= budget:  # the other workers finished the study: say so, and go on to the outputs
+        print(f"sb3-pcdqn tune: note: {died}; the study reached its {budget} trials without it", file=sys.stderr)
+        return
+    raise TuneError(*failure) if failure else TuneError(died)
 
 
 def _worker_process(tune_path: str, url: str, name: str, budget: int, errors: Any, index: int,
