@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -15,6 +16,7 @@ from sb3_pcdqn.errors import PCDQNError
 from sb3_pcdqn.experiments.evaluate import MAX_AGENT_STEPS
 from sb3_pcdqn.experiments.grid_file import MAX_RUNS
 from sb3_pcdqn.grids import shipped
+from sb3_pcdqn.lifeline import SIGNAL_STATUS, Terminated, signals_handled
 
 
 def run_random_demo(trials: int = 1000, n_worlds: int = 32, seed: int = 0, progress: bool = True,
@@ -39,15 +41,15 @@ def run_random_demo(trials: int = 1000, n_worlds: int = 32, seed: int = 0, progr
     return outcome_rates(records)
 
 
-def _int_at_least(low: int, what: str) -> Callable[[str], int]:
-    """An argparse type: an integer >= ``low``, else a message saying what was expected."""
+def _int_at_least(low: int, what: str, high: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``low`` (and <= ``high``), else a message saying what was expected."""
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             value = low - 1
-        if value < low:
+        if value < low or (high is not None and value > high):
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
         return value
 
@@ -56,6 +58,8 @@ def _int_at_least(low: int, what: str) -> Callable[[str], int]:
 
 _positive_int = _int_at_least(1, "a positive integer")
 _non_negative_int = _int_at_least(0, "a non-negative integer")
+_env_seed = _int_at_least(0, "an integer in 0..2**63 - 1 (the env's seeds)", 2**63 - 1)
+_run_seed = _int_at_least(0, "an integer in 0..2**32 - 1 (a run's seeds)", 2**32 - 1)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -68,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = verbs.add_parser("demo", help="random agents on the minefield; prints the four outcome rates")
     demo.add_argument("--trials", type=_positive_int, default=1000, help="trials to run (default 1000)")
     demo.add_argument("--worlds", type=_positive_int, default=32, help="worlds stepped together (default 32)")
-    demo.add_argument("--seed", type=_non_negative_int, default=0, help="seed of worlds and actions (default 0)")
+    demo.add_argument("--seed", type=_env_seed, default=0, help="seed of worlds and actions (default 0)")
     demo.add_argument("--size", type=_positive_int, default=16, help="field side (default 16)")
     demo.add_argument("--agents", type=_positive_int, default=4, help="agents per world (default 4)")
     demo.add_argument("--mines", type=_non_negative_int, default=15, help="mines per world (default 15)")
@@ -79,7 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("config", nargs="?", help="a grid-style YAML file, or the name of a shipped grid "
                                                  f"({_SHIPPED}; default: the paper setup)")
     train.add_argument("--variant", help="the variant to train (default: the file's first)")
-    train.add_argument("--seed", type=_non_negative_int, default=None, help="seed (default: the file's first, or 0)")
+    train.add_argument("--seed", type=_run_seed, default=None, help="seed (default: the file's first, or 0)")
     train.add_argument("--trials", type=_positive_int, default=None, help="trials to train (default 2000)")
     train.add_argument("--out", help="run folder (default: runs/<run id>)")
     train.add_argument("--force", action="store_true", help="replace a finished run folder")
@@ -126,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = verbs.add_parser("evaluate", help="greedy trials of a saved model zip; prints the four rates")
     evaluate.add_argument("zip", help="a model.zip written by train or grid")
     evaluate.add_argument("--trials", type=_positive_int, default=100, help="trials to run (default 100)")
-    evaluate.add_argument("--seed", type=_non_negative_int, default=0, help="env seed (default 0)")
+    evaluate.add_argument("--seed", type=_env_seed, default=0, help="env seed (default 0)")
     evaluate.add_argument("--csv", help="write the trial records to this CSV file")
     evaluate.add_argument("--gif", help="write an animated GIF of the first trials of world 0, numbered as in the CSV")
     evaluate.add_argument("--config", metavar="FILE",
@@ -312,7 +316,13 @@ def _report(args: argparse.Namespace) -> int:
     if from_intervals:
         print(f"{folder} holds no finished runs: rebuilding the summary and plots from its intervals.csv",
               file=sys.stderr)
-    for path in write_report(folder, from_intervals=from_intervals).values():
+    if not from_intervals and not has_finished_runs(folder):
+        write_report(folder)  # refuses: nothing to report (and no lock file left behind)
+    from sb3_pcdqn.experiments.workers import folder_lock
+
+    with folder_lock(folder):  # never while a grid writes the same folder (GridBusyError, status 4)
+        paths = write_report(folder, from_intervals=from_intervals)
+    for path in paths.values():
         print(f"wrote {path}")
     return 0
 
@@ -344,6 +354,11 @@ def _evaluate(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    with signals_handled():
+        return _main(args, argv)
+
+
+def _main(args: argparse.Namespace, argv: list[str]) -> int:
     try:
         if args.verb == "demo":
             rates = run_random_demo(
@@ -375,9 +390,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(args.verb, _os_error(err), 1)
     except MemoryError:
         return _fail(args.verb, "out of memory; lower algo.buffer_size, train.n_worlds or the network's size", 1)
-    except KeyboardInterrupt:
-        print(f"sb3-pcdqn {args.verb}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        terminated = isinstance(err, Terminated)
+        print(f"sb3-pcdqn {args.verb}: {'terminated (SIGTERM)' if terminated else 'interrupted'}", file=sys.stderr)
+        return SIGNAL_STATUS[signal.SIGTERM if terminated else signal.SIGINT]
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,9 +11,10 @@
 
 Every other failure the command line reports as one line: a ``ValueError`` (bad input that a lower
 layer refused) with status 2, an operating-system error (a full disk, a read-only or forbidden folder)
-or ``MemoryError`` with status 1, an interrupt with 130. A worker of a shared grid that stops with
-runs unfinished elsewhere is no error of its own: it names them and exits 5 (``cli.INCOMPLETE_STATUS``). :class:`SurplusTrial` never reaches a user: it
-ends an Optuna trial that a worker started after the study's budget was full.
+or ``MemoryError`` with status 1, an interrupt with 130 (Ctrl-C, SIGINT) or 143 (SIGTERM). A worker of
+a shared grid that stops with runs unfinished elsewhere is no error of its own: it names them and exits
+5 (``cli.INCOMPLETE_STATUS``). :class:`SurplusTrial` never reaches a user: it ends an Optuna trial
+that a worker started after the study's budget was full.
 """
 
 from __future__ import annotations

@@ -45,6 +45,8 @@ def test_random_demo_function_counts_trials() -> None:
         (["demo", "--trials", "0"], "--trials"),
         (["demo", "--trials", "many"], "--trials"),
         (["demo", "--seed", "-1"], "--seed"),
+        (["evaluate", "model.zip", "--seed", str(2**64)], "argument --seed: expected an integer in 0..2**63 - 1"),
+        (["train", "--seed", str(2**32)], "argument --seed: expected an integer in 0..2**32 - 1"),
         (["demo", "--mines", "400"], "n_mines"),
         (["demo", "--size", "1"], "size"),
         (["nonsense"], "invalid choice"),

@@ -603,6 +603,27 @@ def test_regression_grid_file_is_refused_in_one_line(case: str, tmp_path: Path) 
         assert part in line, (part, line)
 
 
+def test_an_included_file_that_is_no_fragment_is_never_quoted(tmp_path: Path) -> None:
+    """``include: /etc/shadow``-like: the error names the file and the line, not what the file holds."""
+    (tmp_path / "secret.txt").write_text("root:$6$s3cr3t-hash:19000:0:99999:7:::\ndaemon:*:19000:0:99999:7:::\n")
+    path = tmp_path / "grid.yaml"
+    path.write_text(SMOKE_TEXT + "include: secret.txt\n")
+    line = _one_line(_refusal(lambda: load_grid(path)))
+    assert line.endswith("secret.txt:1: a key that is no config name in a fragment; allowed: env, algo, train"), line
+    assert "s3cr3t" not in line and "root:" not in line.split("secret.txt:1:")[1], line
+    (tmp_path / "other.yaml").write_text("env: {}\nexperiments: 3\n")  # a key that reads as one is still named
+    path.write_text(SMOKE_TEXT + "include: other.yaml\n")
+    assert _one_line(_refusal(lambda: load_grid(path))).endswith("other.yaml:2: experiments: unknown key in a fragment; "
+                                                                  "allowed: env, algo, train")
+
+
+def test_a_long_list_is_refused_for_its_length_not_for_aliases_it_does_not_have(tmp_path: Path) -> None:
+    path = tmp_path / "grid.yaml"
+    path.write_text(SMOKE_TEXT.replace("seed: [0, 1]", f"seed: [{', '.join(map(str, range(120_000)))}]"))
+    line = _one_line(_refusal(lambda: load_grid(path), seconds=30))
+    assert "the document holds more than 100000 values" in line and "alias" not in line, line
+
+
 def test_anchors_aliases_and_merge_keys_still_load(tmp_path: Path) -> None:
     path = tmp_path / "anchors.yaml"
     path.write_text(ANCHORS_OK)

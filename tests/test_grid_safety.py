@@ -80,3 +80,36 @@ def test_a_failed_run_leaves_no_folder(tmp_path: Path) -> None:
     failed = run_cli(["train", "grid.yaml", "--out", "run", "--no-progress"], tmp_path)
     assert failed.returncode == 3 and "diverged" in failed.stderr  # DivergenceError's status
     assert not (tmp_path / "run").exists()
+
+
+def test_report_refuses_a_folder_a_grid_is_working_on(tmp_path: Path) -> None:
+    from sb3_pcdqn.experiments.workers import folder_lock
+
+    out = tmp_path / "out"
+    assert run_cli(["grid", _grid(tmp_path / "g.yaml"), "--out", out, "--no-progress"], tmp_path).returncode == 0
+    before = _snapshot(out)
+    with folder_lock(out):  # as a running grid holds it
+        proc = run_cli(["report", out], tmp_path)
+    assert proc.returncode == 4, proc.stderr
+    assert proc.stderr == f"sb3-pcdqn report: error: another sb3-pcdqn process (grid or tune) is working on {out}\n"
+    assert _snapshot(out) == before
+    assert run_cli(["report", out], tmp_path).returncode == 0
+
+
+def test_a_written_file_s_folder_is_flushed_after_the_rename(tmp_path: Path, monkeypatch: Any) -> None:
+    import os
+    import stat
+
+    from sb3_pcdqn.experiments.files import write_atomic
+
+    synced: list[tuple[str, bool]] = []
+    fsync = os.fsync
+
+    def spy(fd: int) -> None:
+        synced.append(("folder" if stat.S_ISDIR(os.fstat(fd).st_mode) else "file",
+                       (tmp_path / "a.txt").exists()))
+        fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", spy)
+    write_atomic(tmp_path / "a.txt", "text")
+    assert synced == [("file", False), ("folder", True)]  # the data before the rename, the folder after it

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from test_step_rules import N_, E, S, W, _attractor_sim, cells, make_sim, step
 
-from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.config import SHAPED_MARGIN, MinefieldConfig
 from sb3_pcdqn.envs.core import ARRIVED, COLLISION, DX, DY, HIT_MINE, TIMEOUT
 from sb3_pcdqn.envs.sim import MinefieldSim
 
@@ -134,6 +134,11 @@ def test_paper_form_is_unchanged_by_the_knob() -> None:
     (dict(max_steps=200, timeout_penalty=0.0), r"\(1 \+ timeout_penalty\) \(0.1353"),
     (dict(max_steps=90, potential_gamma=0.95, lambda_=1.0, beta=1.0, pheromone=False, turn_penalty=0.0,
           stop_penalty=0.0, sigma=0.0), r"below 1 \+ timeout_penalty \(2\)"),
+    # costs 0 against 2 x 0.9^249 = 8e-12: true, but float32 returns cannot resolve it: the margin refuses it
+    (dict(max_steps=250, potential_gamma=0.9, lambda_=0.05, pheromone=False, turn_penalty=0.0, stop_penalty=0.0,
+          sigma=0.0), r"\(0, the most .*\) at least 0.001 below potential_gamma \*\* \(max_steps - 1\) .*\(8.\d+e-12,"),
+    # 0.1403 + 0.01 * 29 * (4.5279 + 0.16) = 1.4998 against 1 + 0.5: below it, but by less than the margin
+    (dict(timeout_penalty=0.5, lambda_=4.5279), r"\(1.5\) at least 0.001 below 1 \+ timeout_penalty \(1.5\)"),
     (dict(reward="dense"), r"reward must be one of 'paper', 'shaped'"),
     (dict(timeout_penalty=1.5), r"timeout_penalty must be a number in \[0, 1\]"),
     (dict(observe_time="yes"), r"observe_time must be true or false"),
@@ -244,7 +249,7 @@ def test_no_failure_earns_more_than_an_arrival_on_the_same_layout(task, shares, 
     sum): on one layout, each agent's worst arrival beats its best mine, collision or time-out, discounted
     (at potential_gamma) and undiscounted."""
     steps, beta_on, gap = task["max_steps"], beta if pheromone else 0.0, 1.0 + penalty
-    allowed = min(gamma ** (steps - 1) * gap, gap - (1.0 - gamma) * (steps - 1) * (lam + beta_on))
+    allowed = min(gamma ** (steps - 1) * gap, gap - (1.0 - gamma) * (steps - 1) * (lam + beta_on)) - SHAPED_MARGIN
     assume(allowed > 0.0)
     total = shares[3] * allowed * (1.0 - 1e-9)
     split = np.array(shares[:3]) + 1e-12

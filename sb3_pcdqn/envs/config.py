@@ -40,6 +40,9 @@ DEPOSIT_MODES = ("arrival", "trail", "path")
 ATTRACTOR_RULES = ("argmax", "proportional")
 ATTRACTOR_REWARDS = ("paper", "potential")
 REWARDS = ("paper", "shaped")
+SHAPED_MARGIN = 1e-3
+"""The least margin, in units of the arrival reward (1), by which the shaped reward's two bounds must hold:
+returns summed in float32 (about 7 digits) then still rank every arrival above every failure."""
 TARGET_VISIBILITY = ("always", "radius", "never")
 #: the paper's symbols for the knobs named otherwise (an unknown-knob error suggests the knob; tune files take them)
 PAPER_SYMBOLS = {"rho": "evaporation", "kappa": "diffusion", "lambda": "lambda_"}
@@ -274,20 +277,21 @@ class MinefieldConfig:
         beta = self.beta if self.pheromone else 0.0
         gamma, steps, gap = self.potential_gamma, self.max_steps, 1.0 + self.timeout_penalty
         least_gap = gamma ** (steps - 1) * gap
-        if not costs < least_gap:
+        if not costs + SHAPED_MARGIN <= least_gap:
             raise ValueError(
                 f"reward='shaped' needs turn_penalty + stop_penalty + sigma ({costs:.4g}, the most a trial's step "
-                f"costs add up to) below potential_gamma ** (max_steps - 1) * (1 + timeout_penalty) ({least_gap:.4g}, "
-                "what an arrival is worth against a time-out, both at the last step); lower those weights or "
-                "max_steps, or raise potential_gamma or timeout_penalty"
+                f"costs add up to) at least {SHAPED_MARGIN:g} below potential_gamma ** (max_steps - 1) * (1 + "
+                f"timeout_penalty) ({least_gap:.4g}, what an arrival is worth against a time-out, both at the last "
+                "step); lower those weights or max_steps, or raise potential_gamma or timeout_penalty"
             )
         slack = (1.0 - gamma) * (steps - 1) * (self.lambda_ + beta)
-        if not costs + slack < gap:
+        if not costs + slack + SHAPED_MARGIN <= gap:
             raise ValueError(
                 f"reward='shaped' needs turn_penalty + stop_penalty + sigma + (1 - potential_gamma) * (max_steps - 1)"
-                f" * (lambda_ + beta) ({costs + slack:.4g}) below 1 + timeout_penalty ({gap:.4g}), the gap between "
-                "arriving and the mildest failure, so that no undiscounted trial sum of a failure beats an arrival; "
-                "lower those weights or max_steps, or raise potential_gamma or timeout_penalty"
+                f" * (lambda_ + beta) ({costs + slack:.4g}) at least {SHAPED_MARGIN:g} below 1 + timeout_penalty "
+                f"({gap:.4g}), the gap between arriving and the mildest failure, so that no undiscounted trial sum "
+                "of a failure beats an arrival; lower those weights or max_steps, or raise potential_gamma or "
+                "timeout_penalty"
             )
 
 

@@ -3,7 +3,8 @@
 Every file the package writes (run folders, reports, tuning outputs, benchmark reports) goes through
 :func:`write_atomic`: the data is written to a hidden temporary file in the target's folder
 (``.NAME.tmp-PID-XXXXXXXX``), flushed to disk, given the usual mode (``0o666`` less the umask) and
-renamed onto the target, so a reader sees the old file or the new one, never half of one. A write that
+renamed onto the target, so a reader sees the old file or the new one, never half of one; then the
+folder is flushed too, so that the rename itself survives a power loss. A write that
 fails removes its temporary file and names the target in its error; a killed writer's temporary file
 is removed by the next process that holds the folder (:func:`remove_temporaries`).
 """
@@ -39,6 +40,23 @@ def write_atomic(path: str | os.PathLike[str], data: str | bytes | Callable[[Pat
     except BaseException as err:
         tmp.unlink(missing_ok=True)  # a failed write leaves nothing half-written behind
         raise named_error(err, path) from None
+    sync_folder(path.parent)
+
+
+def sync_folder(folder: Path) -> None:
+    """Flush ``folder``'s entries to disk (a rename is durable only once its folder is); a file system that
+    cannot sync a folder is left as it is."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:  # pragma: no cover - a folder that cannot be opened for reading
+        return
+    try:
+        os.fsync(fd)
+    except OSError as err:  # EINVAL: a file system without folder syncs
+        if err.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EBADF):
+            raise named_error(err, folder) from None
+    finally:
+        os.close(fd)
 
 
 def _umask() -> int:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import shutil
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -378,5 +379,10 @@ def _execute(todo: list[RunConfig], out: Path, jobs: int, progress: bool, result
                         raise
                     results = {run.run_id: f"{type(err).__name__}: {err}" for run in futures[future]}
                 done(results)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the stopped workers' runs leave no folder, as a run stopped here
+        for run in todo:
+            if (out / "runs" / run.run_id).is_dir() and not is_finished(out / "runs" / run.run_id):
+                shutil.rmtree(out / "runs" / run.run_id, ignore_errors=True)
+        raise
     finally:
         bar.close()

@@ -106,9 +106,11 @@ def read_fragment(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"a fragment is a mapping of {', '.join(FRAGMENT_KEYS)}", source, None, 1)
     for key in data:
-        if key not in FRAGMENT_KEYS:
-            raise ConfigError(f"unknown key in a fragment; allowed: {', '.join(FRAGMENT_KEYS)}", source,
-                              dotted((key,)), line_of(lines, (key,)))
+        if key not in FRAGMENT_KEYS:  # named only if it reads as a key: a fragment may be any file, not to be quoted
+            named = isinstance(key, str) and _is_name(key)
+            raise ConfigError(f"{'unknown key' if named else 'a key that is no config name'} in a fragment; allowed: "
+                              f"{', '.join(FRAGMENT_KEYS)}", source, dotted((key,)) if named else None,
+                              line_of(lines, (key,)))
     parse_grid({k: data[k] for k in FRAGMENT_KEYS if k in data}, source=source, lines=lines)
     return {k: dict(data.get(k) or {}) for k in FRAGMENT_KEYS}
 

@@ -11,8 +11,8 @@ A run folder holds, in the order they are written:
 
 Every file is written to a temporary name and renamed into place, so a killed run leaves no
 truncated file, and a folder without ``DONE`` (or without any other of these files) is an unfinished run
-that a rerun starts again. A run that fails (an error, not a kill) removes its folder, so nothing
-half-written stays behind.
+that a rerun starts again. A run that fails or is interrupted (an error, Ctrl-C, SIGTERM; not a
+SIGKILL) removes its folder, so nothing half-written stays behind.
 
 The learner is the run's entry of the learner registry (:mod:`.learners`).
 """
@@ -111,7 +111,7 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False, device: str =
     torch.set_num_threads(1)
     try:
         return _train_into(run, run_dir, progress, device, tensorboard_log)
-    except Exception:  # a failed run leaves no folder behind (a killed one leaves it without DONE)
+    except BaseException:  # a failed or interrupted run leaves no folder behind (a killed one leaves it without DONE)
         shutil.rmtree(run_dir, ignore_errors=True)
         raise
 
@@ -256,11 +256,11 @@ def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
                 results[run.run_id] = _write_outputs(run, run_dir, seed.model, seed.records, started, t0)
 
         pack.learn(runs[0].train.trials, on_finish=finished, tb_log_names=[run.run_id for run in runs])
-    except Exception as err:  # the pack failed: its unfinished runs leave no folder behind
+    except BaseException as err:  # the pack failed or was interrupted: its unfinished runs leave no folder behind
         for run, run_dir in zip(runs, run_dirs):
             if run.run_id not in results:
                 shutil.rmtree(run_dir, ignore_errors=True)
-                results[run.run_id] = err
-        if is_output_error(err):
+                results[run.run_id] = err  # type: ignore[assignment]
+        if is_output_error(err) or not isinstance(err, Exception):
             raise
     return results

@@ -77,6 +77,8 @@ def compose_lines(text: str, source: str) -> dict[tuple[Any, ...], int]:
     lines: dict[tuple[Any, ...], int] = {}
     constructor = yaml.constructor.SafeConstructor()
     visited = 0
+    nodes: set[int] = set()  # the collections walked: one met twice is an alias's
+    aliased = False
 
     def key_of(node: yaml.Node, path: tuple[Any, ...]) -> Any:
         line = node.start_mark.line + 1
@@ -98,10 +100,14 @@ def compose_lines(text: str, source: str) -> dict[tuple[Any, ...], int]:
                               dotted(path) or None, node.start_mark.line + 1)
 
     def walk(node: yaml.Node, path: tuple[Any, ...], depth: int) -> None:
-        nonlocal visited
+        nonlocal visited, aliased
         visited += 1
+        if isinstance(node, yaml.CollectionNode):
+            aliased = aliased or id(node) in nodes
+            nodes.add(id(node))
         if visited > MAX_VALUES:
-            raise ConfigError(f"the document expands to more than {MAX_VALUES} values (through its aliases)",
+            what = "expands to" if aliased else "holds"
+            raise ConfigError(f"the document {what} more than {MAX_VALUES} values{' (through its aliases)' * aliased}",
                               source, dotted(path) or None, node.start_mark.line + 1)
         if depth > MAX_DEPTH:
             raise ConfigError(f"nested more than {MAX_DEPTH} levels deep (through its aliases)", source,
