@@ -613,8 +613,8 @@ def test_an_included_file_that_is_no_fragment_is_never_quoted(tmp_path: Path) ->
     assert "s3cr3t" not in line and "root:" not in line.split("secret.txt:1:")[1], line
     (tmp_path / "other.yaml").write_text("env: {}\nexperiments: 3\n")  # a key that reads as one is still named
     path.write_text(SMOKE_TEXT + "include: other.yaml\n")
-    assert _one_line(_refusal(lambda: load_grid(path))).endswith("other.yaml:2: experiments: unknown key in a fragment; "
-                                                                  "allowed: env, algo, train")
+    line = _one_line(_refusal(lambda: load_grid(path)))
+    assert line.endswith("other.yaml:2: experiments: unknown key in a fragment; allowed: env, algo, train"), line
 
 
 def test_a_long_list_is_refused_for_its_length_not_for_aliases_it_does_not_have(tmp_path: Path) -> None:

@@ -137,3 +137,59 @@ def test_stigmergy_tune_files_give_both_learners_the_same_rl_box_budget_and_seed
         assert (on.seeds, on.objective_trials, on.base.train.trials) == (off.seeds, off.objective_trials,
                                                                          off.base.train.trials) == ((0, 1), 300, 1000)
         assert on.base.env["pheromone"] and not off.base.env["pheromone"]
+
+
+#: each shipped file's runs, pinned (count, first 16 hex digits of the SHA-256 of their configs as JSON): a
+#: rewrite of a file (such as variants that extend others instead of copying their blocks) must expand to
+#: the very same runs
+PINNED_RUNS = {
+    "findings": (40, "0968e76f1f2a7381"), "paper": (90, "749fba7df20b5fee"), "paper_shaped": (100, "d32a7124546c7dbb"),
+    "scale": (360, "229de71fa28c38b9"), "scale_shaped": (270, "03a8b9cbb3743704"), "smoke": (4, "c54558be4730d7b4"),
+    "stigmergy": (80, "156f0cda11561f73"), "tan2008": (30, "347ee9b1d52728a6"),
+    "tan2008_shaped": (40, "4d0b8f4708b1aeab"), "tune": (2, "52b58bb24f899bb9"),
+    "tune_d3qn_per": (2, "b2f3a17e4d6a0154"), "tune_pcdqn": (2, "1cb7015cd030d71f"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PINNED_RUNS))
+def test_every_shipped_file_expands_to_its_pinned_runs(name: str) -> None:
+    import hashlib
+    import json
+
+    from sb3_pcdqn.grids import resolve, shipped
+
+    assert sorted(shipped()) == sorted(PINNED_RUNS)
+    path = resolve(name)
+    runs = load_tune(path).grid.runs() if "search" in yaml.safe_load(path.read_text()) or name.startswith("tune") \
+        else load_grid(path).runs()
+    digest = hashlib.sha256(json.dumps([r.to_dict() for r in runs], sort_keys=True, default=str).encode()).hexdigest()
+    assert (len(runs), digest[:16]) == PINNED_RUNS[name]
+
+
+def test_the_shipped_grids_extend_variants_instead_of_copying_them() -> None:
+    texts = {name: (GRIDS / f"{name}.yaml").read_text() for name in ("paper_shaped", "tan2008_shaped", "stigmergy",
+                                                                     "scale_shaped")}
+    assert all("extends:" in text for text in texts.values())
+    stigmergy = load_grid(GRIDS / "stigmergy.yaml").variants
+    on, off = stigmergy["hidden_pcdqn"], stigmergy["hidden_pcdqn_off"]
+    assert off.env == {**on.env, "pheromone": False} and off.algo == on.algo and off.learner == on.learner
+
+
+def test_a_variant_extends_another_key_by_key_and_bad_extends_are_one_line() -> None:
+    from sb3_pcdqn.errors import ConfigError
+    from sb3_pcdqn.experiments.grid_file import parse_grid
+
+    variants = {"a": {"env": {"n_mines": 4, "sigma": 0.1}, "algo": {"gamma": 0.9, "dueling": False}},
+                "b": {"extends": "a", "env": {"sigma": 0.2}},
+                "c": {"extends": "b", "learner": "sb3_dqn", "algo": {"gamma": 0.95}}}
+    with pytest.raises(ConfigError, match=r"variants\.c\.algo\.dueling: does not apply to learner 'sb3_dqn'"):
+        parse_grid({"variants": variants})  # an inherited key is checked against the variant's own learner
+    variants["a"]["algo"].pop("dueling")
+    got = parse_grid({"variants": variants}).variants
+    assert (got["b"].learner, got["b"].env, got["b"].algo) == ("pcdqn", {"n_mines": 4, "sigma": 0.2}, {"gamma": 0.9})
+    assert (got["c"].learner, got["c"].env, got["c"].algo) == ("sb3_dqn", {"n_mines": 4, "sigma": 0.2}, {"gamma": 0.95})
+    for bad, message in (({"a": {"extends": "zz"}}, r"variants\.a\.extends: must name a variant of this file \(a\)"),
+                         ({"a": {"extends": "b"}, "b": {"extends": "a"}}, r"extend each other in a loop: a -> b -> a"),
+                         ({"a": {"extends": ["b"]}, "b": {}}, r"variants\.a\.extends: must name a variant")):
+        with pytest.raises(ConfigError, match=message):
+            parse_grid({"variants": bad})

@@ -6,9 +6,10 @@ A grid file (YAML, read with ``yaml.safe_load`` semantics; nothing in it is ever
     env: {n_agents: 4, size: 16, n_mines: 15}    # MinefieldConfig knobs, for every run
     algo: {learning_rate: 5.0e-4}    # learner keyword arguments, for every run
     train: {trials: 2000, interval: 100, n_worlds: 1}
-    variants:                        # named overrides: learner (pcdqn, sb3_dqn, qrdqn), env, algo
+    variants:                        # named overrides: learner (pcdqn, sb3_dqn, qrdqn), extends, env, algo
       pcdqn: {}
       d3qn_per: {env: {pheromone: false}}
+      d3qn_per_fast: {extends: d3qn_per, algo: {learning_rate: 1.0e-3}}
       sb3_dqn: {learner: sb3_dqn, env: {pheromone: false}}
     grid:                            # axes crossed into runs
       variant: [pcdqn, d3qn_per, sb3_dqn]
@@ -19,6 +20,9 @@ Rules
     - Unknown keys, wrong types, out-of-range values, empty axes and malformed YAML are
       :class:`ConfigError` naming the file, the key and (where YAML gives one) the line.
     - Precedence: top-level ``env``/``algo``/``train`` < the variant's < a grid axis.
+    - ``extends: OTHER`` starts a variant from another variant of the file (which may extend a third):
+      its ``learner`` unless the variant names one, and its ``env`` and ``algo`` keys, over which the
+      variant's own keys lie. An unknown name and a loop of extends are errors.
     - Without a ``variant`` axis every defined variant is crossed (just ``pcdqn`` when none is
       defined); without a ``seed`` axis the seed is 0.
     - Top-level ``algo`` keys that a variant's learner does not take (for example ``dueling`` for
@@ -54,7 +58,7 @@ from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
 
 TOP_KEYS = ("name", "include", "env", "algo", "train", "variants", "grid")
 FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may hold
-VARIANT_KEYS = ("learner", "env", "algo")
+VARIANT_KEYS = ("learner", "extends", "env", "algo")
 MAX_NAME = 64  # characters of a grid or variant name
 MAX_RUNS = 10_000
 """Most runs a grid file (or the grid of a train or tune file) may expand to, unless the caller raises it
@@ -281,15 +285,16 @@ def _variants_section(value: Any, fail: Callable[..., ConfigError]) -> dict[str,
     if not raw:
         raise fail("must define at least one variant", "variants")
     variants = {}
-    for vname, spec in raw.items():
+    for vname, own in raw.items():
         path = ("variants", vname)
         if not _is_name(vname):
             raise fail(f"a variant name is at most {MAX_NAME} letters, digits, '.', '_' or '-' (not only dots)",
                        *path)
-        spec = _mapping(spec, fail, path)
-        for key in spec:
+        own = _mapping(own, fail, path)
+        for key in own:
             if key not in VARIANT_KEYS:
                 raise fail(f"unknown key; allowed: {', '.join(VARIANT_KEYS)}", *path, key)
+        spec = _extended(vname, raw, fail)
         learner = spec.get("learner", "pcdqn")
         if learner not in LEARNERS:
             raise fail(f"must be one of {', '.join(LEARNERS)}, got {short_repr(learner)}", *path, "learner")
@@ -297,6 +302,32 @@ def _variants_section(value: Any, fail: Callable[..., ConfigError]) -> dict[str,
         algo = _algo_section(spec.get("algo"), fail, (*path, "algo"), learner)
         variants[vname] = Variant(learner, env, algo)
     return variants
+
+
+def _extended(name: str, raw: dict[Any, Any], fail: Callable[..., ConfigError]) -> dict[str, Any]:
+    """Variant ``name``'s spec with the variants it ``extends`` beneath it: ``learner`` from the nearest that
+    sets it, ``env`` and ``algo`` merged key by key (the variant's own keys win)."""
+    chain = [name]
+    while isinstance(raw[chain[-1]], dict) and "extends" in raw[chain[-1]]:
+        parent = raw[chain[-1]]["extends"]
+        path = ("variants", chain[-1], "extends")
+        if not isinstance(parent, str) or parent not in raw:
+            raise fail(f"must name a variant of this file ({', '.join(map(str, raw))}), got {short_repr(parent)}",
+                       *path)
+        if parent in chain:
+            raise fail(f"variants extend each other in a loop: {' -> '.join([*chain, parent])}", *path)
+        chain.append(parent)
+    spec: dict[str, Any] = {}
+    for vname in reversed(chain):  # the furthest ancestor first
+        own = raw[vname] if isinstance(raw[vname], dict) else {}
+        if "learner" in own:
+            spec["learner"] = own["learner"]
+        for section in ("env", "algo"):
+            if isinstance(own.get(section), dict):
+                spec[section] = {**spec.get(section, {}), **own[section]}
+            elif own.get(section) is not None:
+                spec[section] = own[section]  # not a mapping: _env_section / _algo_section say so
+    return spec
 
 
 def _grid_section(value: Any, fail: Callable[..., ConfigError], variants: dict[str, Variant]) -> dict[str, list[Any]]:

@@ -20,10 +20,7 @@ variants:
     algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
            exploration_final_eps: 0.00565, batch_size: 64, gamma: 0.995}
   # pcdqn's tuned values with the medium off: what the medium adds to them
-  pcdqn_off:
-    env: {pheromone: false, lambda_: 1.47, beta: 0.475, evaporation: 0.959, diffusion: 0.225, c: 0.731}
-    algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
-           exploration_final_eps: 0.00565, batch_size: 64, gamma: 0.995}
+  pcdqn_off: {extends: pcdqn, env: {pheromone: false}}
   sb3_dqn: {learner: sb3_dqn, env: {pheromone: false}}
   qrdqn: {learner: qrdqn, env: {pheromone: false}}
   planner: {learner: planner, env: {pheromone: false}}

@@ -16,16 +16,8 @@ variants:
           diffusion: 0.225, c: 0.731}
     algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
            exploration_final_eps: 0.00565, batch_size: 64, gamma: 0.995}
-  pcdqn32:
-    env: {size: 32, n_mines: 60, max_steps: 60, lambda_: 1.47, beta: 0.475, evaporation: 0.959,
-          diffusion: 0.225, c: 0.731}
-    algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
-           exploration_final_eps: 0.00565, batch_size: 64, gamma: 0.995}
-  pcdqn64:
-    env: {size: 64, n_mines: 240, max_steps: 120, lambda_: 1.47, beta: 0.475, evaporation: 0.959,
-          diffusion: 0.225, c: 0.731}
-    algo: {learning_rate: 1.35e-4, target_update_interval: 2083, exploration_fraction: 0.0666,
-           exploration_final_eps: 0.00565, batch_size: 64, gamma: 0.995}
+  pcdqn32: {extends: pcdqn16, env: {size: 32, n_mines: 60, max_steps: 60}}
+  pcdqn64: {extends: pcdqn16, env: {size: 64, n_mines: 240, max_steps: 120}}
   d3qn_per16: {env: {size: 16, n_mines: 15, max_steps: 30, pheromone: false}}
   d3qn_per32: {env: {size: 32, n_mines: 60, max_steps: 60, pheromone: false}}
   d3qn_per64: {env: {size: 64, n_mines: 240, max_steps: 120, pheromone: false, lambda_: 1.0}}

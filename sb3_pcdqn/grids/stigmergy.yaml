@@ -15,9 +15,7 @@ variants:
     env: {target_visibility: radius, target_radius: 3, lambda_: 0.0, attractor_reward: potential, beta: 0.263, c: 0.764, deposit: arrival, diffusion: 0.184, evaporation: 0.849, patch_radius: 0}
     algo: {exploration_fraction: 0.235, gamma: 0.973, learning_rate: 0.000183, target_update_interval: 5928}
   # pcdqn's tuned values with the medium off: what the medium adds to them
-  hidden_pcdqn_off:
-    env: {target_visibility: radius, target_radius: 3, lambda_: 0.0, attractor_reward: potential, beta: 0.263, c: 0.764, deposit: arrival, diffusion: 0.184, evaporation: 0.849, patch_radius: 0, pheromone: false}
-    algo: {exploration_fraction: 0.235, gamma: 0.973, learning_rate: 0.000183, target_update_interval: 5928}
+  hidden_pcdqn_off: {extends: hidden_pcdqn, env: {pheromone: false}}
   hidden_d3qn_per:
     env: {target_visibility: radius, target_radius: 3, lambda_: 0.0, pheromone: false}
     algo: {exploration_fraction: 0.105, gamma: 0.983, learning_rate: 0.000407, target_update_interval: 3498}
@@ -26,9 +24,7 @@ variants:
     env: {attractor_reward: potential, beta: 0.429, c: 0.223, evaporation: 0.165, patch_radius: 2, presence: true, presence_evaporation: 0.965}
     algo: {exploration_fraction: 0.209, gamma: 0.956, learning_rate: 0.00229, target_update_interval: 2003}
   # pcdqn's tuned values with the medium off: what the medium adds to them
-  paper_pcdqn_off:
-    env: {attractor_reward: potential, beta: 0.429, c: 0.223, evaporation: 0.165, patch_radius: 2, presence: true, presence_evaporation: 0.965, pheromone: false}
-    algo: {exploration_fraction: 0.209, gamma: 0.956, learning_rate: 0.00229, target_update_interval: 2003}
+  paper_pcdqn_off: {extends: paper_pcdqn, env: {pheromone: false}}
   paper_d3qn_per:
     env: {pheromone: false}
     algo: {exploration_fraction: 0.0666, gamma: 0.974, learning_rate: 0.00262, target_update_interval: 2686}
