@@ -109,6 +109,20 @@ def _fresh(server: Server) -> str:
     return server.url
 
 
+def _heartbeats(url: str) -> int:
+    """The trials with a heartbeat recorded (Optuna's ``trial_heartbeats`` table), 0 before it exists."""
+    import sqlalchemy as sa
+
+    engine = sa.create_engine(url)
+    try:
+        with engine.connect() as conn:
+            return int(conn.execute(sa.text("SELECT count(*) FROM trial_heartbeats")).scalar() or 0)
+    except sa.exc.SQLAlchemyError:
+        return 0
+    finally:
+        engine.dispose()
+
+
 def _running_trials(url: str) -> int:
     import sqlalchemy as sa
 
@@ -263,8 +277,8 @@ def test_tune_that_reaches_its_budget_exits_0_though_a_worker_died(tmp_path) -> 
     proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
-        while _running_trials(f"sqlite:///{out / 'study.db'}") < 1 and proc.poll() is None \
-                and time.monotonic() < deadline:
+        while _heartbeats(f"sqlite:///{out / 'study.db'}") < 2 and proc.poll() is None \
+                and time.monotonic() < deadline:  # both workers' trials beating: the killed one's goes stale
             time.sleep(0.1)
         workers = _workers_of(proc.pid)
         assert len(workers) == 2 and proc.poll() is None, (workers, proc.poll())
@@ -278,3 +292,21 @@ def test_tune_that_reaches_its_budget_exits_0_though_a_worker_died(tmp_path) -> 
                         r"the study reached its 3 trials without it", stderr.strip()), stderr
     assert stdout.startswith(f"{out}: 3 COMPLETE trials")
     assert (out / "trials.csv").is_file() and (out / "best.yaml").is_file()
+
+
+def test_a_waiting_tune_worker_stops_when_the_trials_it_waits_for_show_no_progress(tmp_path, monkeypatch) -> None:
+    """A trial left RUNNING by a worker killed before its first heartbeat is never failed as stale: a worker
+    that waits for it gives up once nothing moves for RUNNING_PATIENCE_S, instead of waiting forever."""
+    from sb3_pcdqn.experiments import tune as tune_module
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", study_name="s")
+    study.ask()  # RUNNING, with no heartbeat and no worker
+    monkeypatch.setattr(tune_module, "RUNNING_PATIENCE_S", 1.0)
+    monkeypatch.setattr(tune_module, "RUNNING_POLL_S", 0.1)
+    t0 = time.monotonic()
+    assert tune_module._wait_for_running(study, budget=2) is False
+    assert time.monotonic() - t0 < 30
+    other = optuna.create_study(storage=f"sqlite:///{tmp_path / 't.db'}", study_name="t")
+    trial = other.ask()
+    other.tell(trial, 0.5)  # nothing RUNNING: nothing to wait for
+    assert tune_module._wait_for_running(other, budget=2) is True

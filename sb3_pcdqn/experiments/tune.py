@@ -15,7 +15,8 @@ PostgreSQL), so that workers on several machines join one study. Workers togethe
 number of COMPLETE trials: before it trains, a trial counts the COMPLETE trials and the RUNNING ones
 numbered below it, and if the budget is already taken it ends as FAIL with user attribute
 ``surplus``; the worker then waits while other workers' trials run, since one that dies leaves its
-part of the budget to the others. Heartbeats mark the trial of a killed worker FAIL; Optuna's
+part of the budget to the others (it stops waiting after two minutes in which those trials show no
+progress: no interval reported, none ended). Heartbeats mark the trial of a killed worker FAIL; Optuna's
 ``RetryHeartbeatStaleTrialCallback`` (its name since Optuna 4.9, which deprecated
 ``RetryFailedTrialCallback``) queues it again, and the next worker to ask runs it. A trial's
 heartbeat beats every ``heartbeat_s`` seconds and goes stale after three missed beats. A study that
@@ -62,6 +63,7 @@ from sb3_pcdqn.lifeline import spawning_workers
 
 MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget) diverged trials
 RUNNING_POLL_S = 1.0  # seconds between a waiting worker's looks at the trials other workers run
+RUNNING_PATIENCE_S = 120.0  # a waiting worker stops after this long without progress of the trials it waits for
 
 
 # --------------------------------------------------------------------------- the objective
@@ -247,8 +249,9 @@ def _work(study: optuna.Study, objective: Any, budget: int, progress: bool = Fal
                        callbacks=[lambda _, trial: mine.append(trial)])
         last = mine[-1]
         if last.user_attrs.get("surplus"):
-            _wait_for_running(study, budget)  # others hold the rest of the budget: wait until they end
-            continue
+            if _wait_for_running(study, budget):  # others held the rest of the budget, and one of them ended
+                continue
+            break
         ran += 1
         if progress:
             print(trial_line(study, last, budget), file=sys.stderr, flush=True)
@@ -259,17 +262,34 @@ def _work(study: optuna.Study, objective: Any, budget: int, progress: bool = Fal
     return ran
 
 
-def _wait_for_running(study: optuna.Study, budget: int) -> None:
-    """Wait while the study has fewer than ``budget`` COMPLETE trials and others are RUNNING: until they end,
-    or their heartbeats go stale (they are then failed and queued again, for this worker to take)."""
+def _wait_for_running(study: optuna.Study, budget: int) -> bool:
+    """Wait while the study has fewer than ``budget`` COMPLETE trials and others are RUNNING, until one of them
+    ends or its heartbeat goes stale (it is then failed and queued again, for this worker to take): True.
+
+    False when the RUNNING trials show no progress (no trial ends, no interval is reported) for
+    :data:`RUNNING_PATIENCE_S`: a worker killed before its trial's first heartbeat leaves a trial that no
+    heartbeat check fails, and this worker then stops instead of waiting for it forever."""
     import time
     import warnings
 
-    while _count(study, optuna.trial.TrialState.COMPLETE) < budget and _count(study, optuna.trial.TrialState.RUNNING):
+    def running() -> dict[int, int]:
+        return {t.number: len(t.intermediate_values)
+                for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))}
+
+    seen, since = running(), time.monotonic()
+    while seen and _count(study, optuna.trial.TrialState.COMPLETE) < budget:
         time.sleep(RUNNING_POLL_S)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             optuna.storages.fail_stale_trials(study)
+        now = running()
+        if any(number not in now for number in seen):
+            return True  # a trial ended (or went stale and is queued again)
+        if now != seen:
+            seen, since = now, time.monotonic()  # progress: an interval reported, or a new trial started
+        elif time.monotonic() - since > RUNNING_PATIENCE_S:
+            return False
+    return True
 
 
 def trial_line(study: optuna.Study, trial: optuna.trial.FrozenTrial, budget: int) -> str:
