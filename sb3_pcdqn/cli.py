@@ -225,7 +225,8 @@ def _train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from sb3_pcdqn.experiments.grid_file import default_grid, load_grid
-    from sb3_pcdqn.experiments.runner import is_finished, run_one
+    from sb3_pcdqn.experiments.run_folder import is_finished
+    from sb3_pcdqn.experiments.runner import run_one
 
     device, tensorboard_log = _training_options(args)
     if args.config:
@@ -308,6 +309,7 @@ def _report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from sb3_pcdqn.experiments.report import has_finished_runs, write_report
+    from sb3_pcdqn.experiments.workers import folder_lock
 
     folder = Path(args.folder)
     if not folder.is_dir():
@@ -318,8 +320,6 @@ def _report(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if not from_intervals and not has_finished_runs(folder):
         write_report(folder)  # refuses: nothing to report (and no lock file left behind)
-    from sb3_pcdqn.experiments.workers import folder_lock
-
     with folder_lock(folder):  # never while a grid writes the same folder (GridBusyError, status 4)
         paths = write_report(folder, from_intervals=from_intervals)
     for path in paths.values():

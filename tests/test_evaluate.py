@@ -32,7 +32,7 @@ from sb3_pcdqn.experiments.evaluate import (
     load_policy,
     read_run_config,
 )
-from sb3_pcdqn.experiments.runner import CONFIG_MEMBER, TRIAL_COLUMNS
+from sb3_pcdqn.experiments.run_folder import CONFIG_MEMBER, TRIAL_COLUMNS
 
 ENV: dict[str, Any] = {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20}
 COMMON: dict[str, Any] = {"learning_starts": 100, "buffer_size": 2_000, "batch_size": 32, "target_update_interval": 100}

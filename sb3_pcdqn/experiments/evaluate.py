@@ -76,7 +76,7 @@ from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.files import write_atomic
 from sb3_pcdqn.experiments.learners import LEARNERS
 from sb3_pcdqn.experiments.network_size import network_cost, quantiles
-from sb3_pcdqn.experiments.runner import trials_csv
+from sb3_pcdqn.experiments.run_folder import trials_csv
 from sb3_pcdqn.experiments.saved_model import POLICY_MEMBER, SavedModel, read_config, read_model
 from sb3_pcdqn.experiments.yaml_reader import flat, show
 from sb3_pcdqn.rollouts import run_trials

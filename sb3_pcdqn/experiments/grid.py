@@ -1,6 +1,6 @@
 """Run a grid: every cell x seed as its own run folder, in parallel processes, resumable.
 
-``OUT/grid.yaml`` is the resolved grid, ``OUT/runs/<run_id>/`` the runs (see :mod:`.runner`), and the
+``OUT/grid.yaml`` is the resolved grid, ``OUT/runs/<run_id>/`` the runs (see :mod:`.run_folder`), and the
 report (:mod:`.report`) is written at the end. A rerun skips finished runs (those with ``DONE``) and
 starts unfinished ones again from scratch; a killed grid loses only the runs it had in flight.
 
@@ -46,7 +46,8 @@ import yaml
 from sb3_pcdqn.errors import ConfigError, SurplusTrial
 from sb3_pcdqn.experiments.config import GridConfig, RunConfig
 from sb3_pcdqn.experiments.files import is_output_error, remove_temporaries, write_atomic
-from sb3_pcdqn.experiments.runner import is_finished, pack_units, run_one, run_pack
+from sb3_pcdqn.experiments.run_folder import is_finished
+from sb3_pcdqn.experiments.runner import pack_units, run_one, run_pack
 from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
 from sb3_pcdqn.lifeline import spawning_workers
 from sb3_pcdqn.progress import Progress

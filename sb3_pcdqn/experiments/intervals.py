@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from sb3_pcdqn.experiments.runner import DONE, TRIAL_COLUMNS
+from sb3_pcdqn.experiments.run_folder import DONE, TRIAL_COLUMNS
 
 __all__ = [
     "RATES",

@@ -67,7 +67,7 @@ from sb3_pcdqn.experiments.intervals import (
     plain,
     read_intervals,
 )
-from sb3_pcdqn.experiments.runner import DONE
+from sb3_pcdqn.experiments.run_folder import DONE
 from sb3_pcdqn.experiments.stats import CI_LEVEL, iqm, iqm_bootstrap_ci, median_trials
 
 __all__ = [

@@ -1,18 +1,10 @@
 """One run (a grid cell x a seed) from a resolved :class:`RunConfig` to a finished run folder.
 
-A run folder holds, in the order they are written:
-
-``config.yaml``  the resolved run config (``RunConfig.to_dict``)
-``trials.csv``   one row per trial: trial, world, steps, arrived, hit_mine, collision, timeout,
-                 team_return (nothing that varies between identical runs: same seed, same bytes)
-``model.zip``    the SB3 zip, with the run config appended as its member ``sb3_pcdqn.yaml``
-``run.json``     wall time, timesteps, the last interval's outcome rates, device, versions, host
-``DONE``         the completion marker, written last
-
-Every file is written to a temporary name and renamed into place, so a killed run leaves no
-truncated file, and a folder without ``DONE`` (or without any other of these files) is an unfinished run
-that a rerun starts again. A run that fails or is interrupted (an error, Ctrl-C, SIGTERM; not a
-SIGKILL) removes its folder, so nothing half-written stays behind.
+The folder's files, their order and when a folder counts as finished are the format of
+:mod:`.run_folder`; this module trains a run and writes them through it. Every file is written to a
+temporary name and renamed into place, so a killed run leaves no truncated file, and an unfinished
+folder is one a rerun starts again. A run that fails or is interrupted (an error, Ctrl-C, SIGTERM; not
+a SIGKILL) removes its folder, so nothing half-written stays behind.
 
 The learner is the run's entry of the learner registry (:mod:`.learners`).
 """
@@ -39,40 +31,19 @@ from sb3_pcdqn.envs.records import TrialRecord, outcome_rates
 from sb3_pcdqn.envs.vec_env import MinefieldVecEnv, make_minefield_vec_env
 from sb3_pcdqn.errors import DivergenceError
 from sb3_pcdqn.experiments.config import RunConfig
-from sb3_pcdqn.experiments.files import is_output_error, is_temporary, write_atomic
+from sb3_pcdqn.experiments.files import is_output_error, write_atomic
 from sb3_pcdqn.experiments.learners import LEARNERS
+from sb3_pcdqn.experiments.run_folder import CONFIG_MEMBER, DONE, check_run_folder, trials_csv
 
-DONE = "DONE"
-TRIAL_COLUMNS = ("trial", "world", "steps", "arrived", "hit_mine", "collision", "timeout", "team_return")
-CONFIG_MEMBER = "sb3_pcdqn.yaml"
-
-
-RUN_FILES = ("config.yaml", "trials.csv", "model.zip", "run.json", DONE)  # in the order they are written
 MAX_PACK_SEEDS = 16
 """Most seeds one pack trains together (:func:`run_pack`); more seeds of one cell make more packs. Past ten
 seeds a pack gains little speed, and each seed holds its own replay buffer in the pack's process."""
-
-
-def is_finished(run_dir: Path) -> bool:
-    """Whether ``run_dir`` holds every file of a finished run (``DONE`` alone is not enough: a folder that lost
-    a file for any reason is unfinished, and the next run starts it again)."""
-    run_dir = Path(run_dir)
-    return all((run_dir / name).is_file() for name in RUN_FILES)
 
 
 def build_model(run: RunConfig, env: MinefieldVecEnv, device: str = "auto",
                 tensorboard_log: str | None = None) -> BaseAlgorithm:
     """The run's learner on ``env``, seeded with the run's seed, on ``device``, logging to ``tensorboard_log``."""
     return LEARNERS[run.learner].build(run.algo, env, run.seed, device=device, tensorboard_log=tensorboard_log)
-
-
-def trials_csv(records: list[TrialRecord]) -> str:
-    """The ``trials.csv`` text for trial records (fixed float format: same records, same bytes)."""
-    lines = [",".join(TRIAL_COLUMNS)]
-    for r in records:
-        lines.append(f"{r.index},{r.world},{r.steps},{r.arrived},{r.hit_mine},{r.collision},{r.timeout},"
-                     f"{r.team_return:.6f}")
-    return "\n".join(lines) + "\n"
 
 
 def save_model(model: BaseAlgorithm, run: RunConfig, path: Path) -> None:
@@ -105,7 +76,7 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False, device: str =
 
     run_dir = Path(run_dir)
     if run_dir.exists():
-        _check_run_folder(run_dir)
+        check_run_folder(run_dir)
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True)
     torch.set_num_threads(1)
@@ -114,22 +85,6 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False, device: str =
     except BaseException:  # a failed or interrupted run leaves no folder behind (a killed one leaves it without DONE)
         shutil.rmtree(run_dir, ignore_errors=True)
         raise
-
-
-def _check_run_folder(run_dir: Path) -> None:
-    """Refuse to empty a folder that is not a run folder (a mistyped ``--out`` must not delete anything).
-
-    A run folder is one with a ``config.yaml`` (written first by every run), or one that holds nothing but
-    a run's other files (:data:`RUN_FILES`, whichever of them are there) and temporary files, or an empty one.
-    """
-    if not run_dir.is_dir():
-        raise ValueError(f"{run_dir} exists and is not a folder; pass a new or empty run folder")
-    if (run_dir / "config.yaml").is_file():
-        return
-    for path in run_dir.iterdir():
-        if not (is_temporary(path) or (path.name in RUN_FILES and path.is_file())):
-            raise ValueError(f"{run_dir} is not a run folder (it holds {path.name!r} and no config.yaml); pass a "
-                             "new or empty run folder")
 
 
 def _train_into(run: RunConfig, run_dir: Path, progress: bool, device: str,
@@ -236,7 +191,7 @@ def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
     torch.set_num_threads(1)
     for run_dir in run_dirs:
         if run_dir.exists():
-            _check_run_folder(run_dir)
+            check_run_folder(run_dir)
             shutil.rmtree(run_dir)
         run_dir.mkdir(parents=True)
     results: dict[str, dict[str, Any] | Exception] = {}

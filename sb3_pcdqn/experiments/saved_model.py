@@ -56,7 +56,7 @@ from sb3_pcdqn.experiments.grid_file import (
 )
 from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
 from sb3_pcdqn.experiments.network_size import saved_numbers
-from sb3_pcdqn.experiments.runner import CONFIG_MEMBER
+from sb3_pcdqn.experiments.run_folder import CONFIG_MEMBER
 from sb3_pcdqn.experiments.yaml_reader import dotted, flat, parse_yaml, read_config_bytes, show, size_text
 
 FALLBACK_CONFIG = "config.yaml"
