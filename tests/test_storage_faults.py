@@ -199,6 +199,35 @@ def test_a_worker_waits_for_a_dead_worker_s_run_and_takes_it(tmp_path, monkeypat
     assert [t.user_attrs["run_id"] for t in retried] == [held]
 
 
+def test_a_run_whose_worker_died_before_its_first_heartbeat_is_queued_again(tmp_path, monkeypatch) -> None:
+    """A queued run's trial left RUNNING with no heartbeat and no run named (its worker killed between taking it
+    and starting it) is never failed as stale: the waiting worker fails it after three heartbeats, queues its
+    run again and trains it (it used to wait for it forever)."""
+    from sb3_pcdqn.experiments.storage import storage_for
+
+    url = f"sqlite:///{tmp_path / 'shared.db'}"
+    runs = parse_grid(GRID).runs()
+    study = grid_module._shared_study(storage_for(url), "grid-faults", [r.run_id for r in runs])
+    with pytest.warns(UserWarning, match="Heartbeat of storage"):  # ask() outside optimize(): as a worker killed
+        orphan = study.ask()  # ... between taking the first queued run and starting its heartbeat
+    monkeypatch.setattr(grid_module, "SHARED_HEARTBEAT_S", 0.2)
+    time.sleep(1.0)
+
+    def hung(*_: Any) -> None:
+        raise AssertionError("the worker waited for the orphan for 120 s")
+
+    previous = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(120)
+    try:
+        result = run_grid(parse_grid(GRID), tmp_path / "out", progress=False, storage=url)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert sorted(result.done) == sorted(r.run_id for r in runs) and result.missing == [], result
+    states = {t.number: t.state for t in optuna.load_study(study_name="grid-faults", storage=url).trials}
+    assert states[orphan.number] == optuna.trial.TrialState.FAIL
+
+
 def test_a_worker_waits_for_a_run_another_worker_trains_and_the_last_to_finish_reports(tmp_path, monkeypatch) -> None:
     """Worker A (a process) takes the long run; worker B (here) does the short one, then waits for A (it used to
     stop at once, with no report and no word of the run A held) and writes the report once A is done."""

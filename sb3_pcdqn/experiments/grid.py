@@ -265,14 +265,25 @@ def _held_elsewhere(study: Any) -> bool:
     """Whether another worker holds a run of the shared grid (a queued run's trial RUNNING), or one is queued.
 
     Trials whose heartbeat went stale are failed first, which queues their runs again (the storage's
-    retry callback)."""
+    retry callback). So is a queued run's trial that has been RUNNING for three heartbeats without naming
+    its run: its worker died before its first heartbeat, and no heartbeat check would ever fail it."""
     import warnings
+    from datetime import datetime, timedelta
 
     import optuna
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         optuna.storages.fail_stale_trials(study)
+    late = datetime.now() - timedelta(seconds=3 * SHARED_HEARTBEAT_S)
+    for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        started = trial.datetime_start
+        if "fixed_params" in trial.system_attrs and "run_id" not in trial.user_attrs and started and started < late:
+            try:  # an orphan of a worker killed at its start: failed, and its run queued again
+                study.tell(trial.number, state=optuna.trial.TrialState.FAIL)
+            except (optuna.exceptions.UpdateFinishedTrialError, ValueError):
+                continue  # it ended meanwhile
+            study.enqueue_trial(trial.system_attrs["fixed_params"])
     states = (optuna.trial.TrialState.RUNNING, optuna.trial.TrialState.WAITING)
     return any("fixed_params" in t.system_attrs for t in study.get_trials(deepcopy=False, states=states))
 
