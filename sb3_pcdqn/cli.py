@@ -11,10 +11,8 @@ import numpy as np
 
 from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.records import RATE_COLUMNS, TrialRecord, finished_trials, outcome_rates
-from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import PCDQNError
-from sb3_pcdqn.experiments.evaluate import MAX_AGENT_STEPS
-from sb3_pcdqn.experiments.grid_file import MAX_RUNS
+from sb3_pcdqn.experiments.limits import MAX_AGENT_STEPS, MAX_RUNS
 from sb3_pcdqn.grids import shipped
 from sb3_pcdqn.lifeline import SIGNAL_STATUS, Terminated, signals_handled
 
@@ -25,6 +23,7 @@ def run_random_demo(trials: int = 1000, n_worlds: int = 32, seed: int = 0, progr
 
     Actions are uniform and drawn from a generator seeded with ``seed``, so a seed gives the same rates.
     """
+    from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
     from sb3_pcdqn.progress import Progress
 
     env = make_minefield_vec_env(n_worlds=n_worlds, seed=seed, **knobs)  # type: ignore[arg-type]

@@ -7,6 +7,7 @@ import importlib
 import importlib.metadata as metadata
 import pkgutil
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -100,9 +101,10 @@ def test_the_bench_extra_is_part_of_the_test_extra() -> None:
 
 
 def test_public_names_are_all_in_all() -> None:
-    public = {name for name, value in vars(sb3_pcdqn).items()
-              if not name.startswith("_") and (not hasattr(value, "__path__") and type(value).__name__ != "module"
-                                               or name == "minefield_v0")}
+    for name in sb3_pcdqn.__all__:  # names are imported on first use: use them all first
+        getattr(sb3_pcdqn, name)
+    public = {name for name in dir(sb3_pcdqn) if not name.startswith("_")
+              and (type(getattr(sb3_pcdqn, name)).__name__ != "module" or name == "minefield_v0")}
     assert public | {"__version__"} == set(sb3_pcdqn.__all__)
     for name in ("run_trials", "outcome_rates", "DivergenceError", "PCDQN", "make_minefield_vec_env"):
         assert name in sb3_pcdqn.__all__
@@ -128,3 +130,19 @@ def test_wheel_carries_the_grids_and_py_typed(tmp_path: Path) -> None:
     assert {"sb3_pcdqn/grids/smoke.yaml", "sb3_pcdqn/grids/paper.yaml"} <= shipped <= names
     assert "sb3_pcdqn/py.typed" in names and "sb3_pcdqn/__main__.py" in names
     assert not any(name.startswith(("tests/", "benchmarks/", "reports/")) for name in names)
+
+
+def test_report_and_compare_load_neither_torch_nor_stable_baselines3(tmp_path: Path) -> None:
+    """The verbs that read a grid folder import no ML library (the run folder's format lives apart from the
+    trainer, and the package's public names are imported on first use)."""
+    folder = tmp_path / "paper"
+    folder.mkdir()
+    shutil.copy(ROOT / "reports" / "paper" / "intervals.csv", folder / "intervals.csv")
+    code = ("import sys; from sb3_pcdqn.cli import main; "
+            "codes = [main(['report', 'paper']), main(['compare', 'paper:pcdqn', 'paper:d3qn_per'])]; "
+            "heavy = ('torch', 'stable_baselines3', 'pettingzoo', 'optuna'); "
+            "print(codes, sorted(m for m in heavy if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == "[0, 0] []", proc.stdout
+    assert (folder / "summary.csv").is_file() and (folder / "fig8_outcomes.png").is_file()

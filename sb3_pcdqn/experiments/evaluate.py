@@ -75,6 +75,7 @@ from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.files import write_atomic
 from sb3_pcdqn.experiments.learners import LEARNERS
+from sb3_pcdqn.experiments.limits import MAX_AGENT_STEPS
 from sb3_pcdqn.experiments.network_size import network_cost, quantiles
 from sb3_pcdqn.experiments.run_folder import trials_csv
 from sb3_pcdqn.experiments.saved_model import POLICY_MEMBER, SavedModel, read_config, read_model
@@ -98,11 +99,6 @@ about half a second on two CPU cores; 65536 agents through ``net_arch`` [256, 25
 MAX_STEP_UNITS = 1 << 26
 """Most numbers of one layer's output (or of the observations) over one evaluation step: 256 MiB of
 float32; 65536 agents through 1024 units fit."""
-MAX_AGENT_STEPS = 50_000_000
-"""The default budget of one evaluation in agent-steps (``max_agent_steps``, ``--max-agent-steps``): the
-most it may step, counted before it starts as ``ceil(trials / n_worlds) * max_steps`` steps of all
-``n_worlds * n_agents`` agents, plus the GIF's replay. About ten minutes on two CPU cores with 16 worlds
-of the paper's task (measured: 76,000 agent-steps a second); its 100 trials take at most 12,000."""
 
 # the names of the tensors of a network that no learner here saves, for a hint when the saved weights are
 # of another kind than the config's learner (the learners' own come from the registry): (pattern every key

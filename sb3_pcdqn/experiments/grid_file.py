@@ -54,15 +54,13 @@ from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.checks import is_int
 from sb3_pcdqn.experiments.config import ENV_KNOBS, MAX_SEED, TRAIN_SCHEMA, GridConfig, Variant, knob_of
 from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.experiments.limits import MAX_RUNS
 from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
 
 TOP_KEYS = ("name", "include", "env", "algo", "train", "variants", "grid")
 FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may hold
 VARIANT_KEYS = ("learner", "extends", "env", "algo")
 MAX_NAME = 64  # characters of a grid or variant name
-MAX_RUNS = 10_000
-"""Most runs a grid file (or the grid of a train or tune file) may expand to, unless the caller raises it
-(``max_runs=``, ``--max-runs``): each run is resolved and checked when the file is read and gets a folder."""
 SHOWN_RUNS = 10**15  # run counts above this are written as "more than 10**15" (see runs_text)
 _NAME = re.compile(r"[A-Za-z0-9._-]+")
 _RELATIONAL = ("n_targets", "min_start_distance", "eps_0", "eps_max", "lambda_")
