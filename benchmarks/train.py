@@ -50,12 +50,11 @@ DISTRIBUTIONS = ("sb3-pcdqn", "stable-baselines3", "torch", "numpy", "gymnasium"
 
 
 def shared_settings() -> dict[str, Any]:
-    """PCDQN's default training settings that SB3's DQN also takes (name -> PCDQN's default)."""
-    from stable_baselines3 import DQN
+    """PCDQN's default training settings that SB3's DQN also takes (name -> PCDQN's default): the registry's
+    defaults of the ``sb3_dqn`` baseline, less the network (``net_arch`` goes to the policy)."""
+    from sb3_pcdqn.experiments.learners import LEARNERS
 
-    from sb3_pcdqn.experiments.learners import shared_pcdqn_defaults
-
-    return shared_pcdqn_defaults(DQN)
+    return {key: value for key, value in LEARNERS["sb3_dqn"].defaults.items() if key != "net_arch"}
 
 
 @dataclass

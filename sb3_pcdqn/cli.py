@@ -248,9 +248,7 @@ def _train(args: argparse.Namespace) -> int:
         raise ValueError(f"the config has {len(chosen)} cells for variant {variant!r}; train runs one: use grid")
     run = chosen[0]
     if args.trials is not None:
-        from dataclasses import replace
-
-        run = replace(run, train=replace(run.train, trials=args.trials))
+        run = run.over({"train.trials": args.trials})  # resolved again: the run is checked as a whole
     out = Path(args.out) if args.out else Path("runs") / run.run_id
     if is_finished(out) and not args.force:
         raise ValueError(f"{out} holds a finished run; use --force to replace it or --out for another folder")

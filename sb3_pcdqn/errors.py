@@ -1,5 +1,8 @@
 """The package's errors: one base class, each kind with the exit status the command line gives it.
 
+- :class:`SettingError`, status 2: one value (or a combination of values) that a config's schema refuses:
+  a minefield knob, a learner's ``algo`` key, a training setting; it carries the keys, the reason and
+  whether the limit depends on other keys (``relational``), so that callers decide by its fields;
 - :class:`ConfigError`, status 2: bad input (a config file, a command-line value, a saved model's
   config): a usage error, as argparse's own status 2;
 - :class:`DivergenceError`, status 3: training diverged (a non-finite or absurd loss, Q-values or
@@ -19,13 +22,44 @@ that a worker started after the study's budget was full.
 
 from __future__ import annotations
 
-from typing import ClassVar
+import reprlib
+from typing import Any, ClassVar
 
 
 class PCDQNError(Exception):
     """Base class of the package's errors; :attr:`exit_status` is the command line's exit status for it."""
 
     exit_status: ClassVar[int] = 1
+
+
+class SettingError(PCDQNError, ValueError):
+    """A value a schema refuses: ``str(err)`` is the one-line message users see ("evaporation must be a
+    number in (0, 1], got 2").
+
+    :param keys: the setting(s) at fault, the one to blame first (a knob, an ``algo`` key, a train key).
+    :param relational: the limit depends on other settings (``n_targets <= n_agents``, the shaped
+        reward's bounds), so the value alone may be fine in another config.
+    :param section: the config section the keys belong to (``"env"``, ``"algo"``, ``"train"``), once known.
+    :param reason: the message without its leading key name ("must be a number in (0, 1], got 2"; by
+        default the message with the first key's name taken off its start), for a caller that names the key
+        itself (``FILE:LINE: env.evaporation: must be ...``).
+    """
+
+    exit_status = 2
+
+    def __init__(self, message: str, keys: tuple[str, ...] = (), relational: bool = False,
+                 section: str | None = None, reason: str | None = None) -> None:
+        super().__init__(one_line(message))
+        self.keys, self.relational, self.section = tuple(keys), relational, section
+        text = one_line(message)
+        first = f"{keys[0]} " if keys else ""
+        self.reason = one_line(reason) if reason is not None else (
+            text[len(first):] if first and text.startswith(first) else text)
+
+    @property
+    def key(self) -> str | None:
+        """The first key at fault, or None."""
+        return self.keys[0] if self.keys else None
 
 
 class ConfigError(PCDQNError, ValueError):
@@ -76,3 +110,23 @@ class SurplusTrial(PCDQNError):
 def one_line(text: object) -> str:
     """``text`` as one line (line breaks become spaces)."""
     return " ".join(str(text).splitlines())
+
+
+def short_repr(value: Any, limit: int = 60) -> str:
+    """A short one-line repr of ``value`` for error messages (long or nested values are cut)."""
+    try:
+        text = _SHORT.repr(value)
+    except Exception:  # an int too long for repr, or an object whose repr fails
+        text = f"<an integer of {value.bit_length()} bits>" if isinstance(value, int) else f"<{type(value).__name__}>"
+    text = " ".join(text.splitlines())  # reprs of custom objects may span lines
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _repr_settings() -> reprlib.Repr:
+    short = reprlib.Repr()
+    short.maxlevel, short.maxdict, short.maxlist, short.maxtuple, short.maxset = 2, 4, 6, 6, 6
+    short.maxstring, short.maxlong, short.maxother = 40, 40, 40
+    return short
+
+
+_SHORT = _repr_settings()

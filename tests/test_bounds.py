@@ -126,11 +126,11 @@ def test_split_packs_give_the_bytes_of_one_by_one(tmp_path, monkeypatch) -> None
 # ---------------------------------------------------------------------------- the evaluation's budget
 @pytest.fixture(scope="module")
 def model_zip(tmp_path_factory) -> Path:
-    from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+    from sb3_pcdqn.envs.vec_env import MinefieldVecEnv
     from sb3_pcdqn.experiments.runner import build_model, save_model
 
     run = parse_grid({"name": "ev", "env": TINY["env"]}).runs()[0]
-    model = build_model(run, make_minefield_vec_env(n_worlds=1, seed=0, **run.env), device="cpu")
+    model = build_model(run, MinefieldVecEnv(run.env, n_worlds=1, seed=0), device="cpu")
     path = tmp_path_factory.mktemp("ev") / "model.zip"
     save_model(model, run, path)
     return path
@@ -179,17 +179,18 @@ def test_the_policy_limit_counts_every_number_of_the_network(envkw) -> None:
     """saved_numbers, which sets how much of policy.pth is read, is the state dict's exact size."""
     from sb3_pcdqn.envs.config import MinefieldConfig
     from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-    from sb3_pcdqn.experiments.learners import LEARNERS
+    from sb3_pcdqn.experiments.learners import LEARNERS, Learner
     from sb3_pcdqn.experiments.network_size import saved_numbers
 
     env = make_minefield_vec_env(n_worlds=1, seed=0, **envkw)
     task = MinefieldConfig.from_kwargs(**envkw)
     for name, learner in LEARNERS.items():
-        if not learner.has_network:
+        if not isinstance(learner, Learner):
             continue
         for algo in ({}, {"dueling": False}, {"dueling_net_arch": [32, 16]}, {"distributional": True},
                      {"distributional": True, "dueling_net_arch": [8]}, {"net_arch": []},
                      {"net_arch": [64, 32], "dueling": False, "distributional": True, "n_quantiles": 7}):
             kwargs = learner.network_kwargs({k: v for k, v in algo.items() if k in learner.network})
             policy = learner.build_policy(env.observation_space, env.action_space, kwargs)
-            assert sum(t.numel() for t in policy.state_dict().values()) == saved_numbers(task, kwargs), (name, algo)
+            numbers = saved_numbers(learner, task, kwargs)
+            assert sum(t.numel() for t in policy.state_dict().values()) == numbers, (name, algo)

@@ -16,6 +16,7 @@ import pytest
 import sb3_pcdqn
 from sb3_pcdqn import MinefieldConfig, MinefieldParallelEnv
 from sb3_pcdqn.envs.core import MinefieldCore
+from sb3_pcdqn.envs.placement import Placement
 
 ENTRY_POINTS: dict[str, Callable[..., Any]] = {
     "make_minefield_vec_env": lambda **kw: sb3_pcdqn.make_minefield_vec_env(**kw),
@@ -165,12 +166,11 @@ def test_near_counts_match_the_whole_field_count() -> None:
     for size in range(2, 10):
         cells = np.arange(size * size)
         for distance in range(size):
-            core = MinefieldCore.__new__(MinefieldCore)
-            core.S, core.config = size, MinefieldConfig.from_kwargs(size=size, n_agents=1, n_mines=0,
-                                                                     min_start_distance=distance)
+            layout = Placement(MinefieldConfig.from_kwargs(size=size, n_agents=1, n_mines=0,
+                                                           min_start_distance=distance))
             cheb = np.maximum(np.abs(cells[None] % size - cells[:, None] % size),
                               np.abs(cells[None] // size - cells[:, None] // size))
-            assert (core._near_count(cells) == (cheb < distance).sum(axis=1)).all(), (size, distance)
+            assert (layout.near_count(cells) == (cheb < distance).sum(axis=1)).all(), (size, distance)
 
 
 # found by tests/test_fuzz.py: greedy one-by-one starts could fill every cell far enough from a pending

@@ -12,6 +12,7 @@ from sb3_pcdqn.errors import (
     DivergenceError,
     GridBusyError,
     PCDQNError,
+    SettingError,
     StorageError,
     SurplusTrial,
     TuneError,
@@ -20,8 +21,8 @@ from sb3_pcdqn.errors import (
 
 def test_every_error_of_the_package_has_the_one_base():
     classes = [c for _, c in inspect.getmembers(errors, inspect.isclass) if issubclass(c, BaseException)]
-    assert set(classes) == {PCDQNError, ConfigError, DivergenceError, GridBusyError, StorageError, SurplusTrial,
-                            TuneError}
+    assert set(classes) == {PCDQNError, ConfigError, SettingError, DivergenceError, GridBusyError, StorageError,
+                            SurplusTrial, TuneError}
     assert all(issubclass(c, PCDQNError) for c in classes)
     # bad input stays a ValueError, as callers of 0.1 caught it
     assert issubclass(ConfigError, ValueError) and issubclass(DivergenceError, ValueError)

@@ -117,7 +117,7 @@ def _env_value(knob: str) -> st.SearchStrategy[Any]:
 
 
 def _algo_value(key: str) -> st.SearchStrategy[Any]:
-    text = ALGO_SCHEMA[key][0][1] if key in ALGO_SCHEMA else ""
+    text = ALGO_SCHEMA[key].check.text if key in ALGO_SCHEMA else ""
     if text.startswith("an integer"):
         plausible: st.SearchStrategy[Any] = st.integers(-1, 600)
     elif text.startswith("a number"):

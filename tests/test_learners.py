@@ -15,13 +15,14 @@ import pytest
 from stable_baselines3 import DQN
 
 from sb3_pcdqn.baselines import TrialDQN
+from sb3_pcdqn.dqn.pcdqn import PCDQN
 from sb3_pcdqn.dqn.policies import DEFAULT_NET_ARCH
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.checks import integer
 from sb3_pcdqn.experiments.evaluate import evaluate, load_policy
 from sb3_pcdqn.experiments.grid_file import parse_grid
-from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, DQN_KEYS, LEARNERS, Learner, register
+from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, DQN_KEYS, LEARNERS, Learner, Scripted, q_chains, register
 from sb3_pcdqn.experiments.runner import run_one
 
 TASK: dict[str, Any] = {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20}
@@ -41,7 +42,8 @@ def test_each_learner_builds_its_class_and_policy(name: str) -> None:
     assert model.seed == 3 and model.policy_kwargs["net_arch"] == [16]
     # its saved weights are recognised as its own, and no other learner claims them
     state = model.policy.state_dict()
-    claims = [n for n, other in LEARNERS.items() if all(re.match(other.weights, k) for k in state)]
+    claims = [n for n, other in LEARNERS.items()
+              if isinstance(other, Learner) and all(re.match(other.weights, k) for k in state)]
     assert claims == [name]
     # evaluate's network (from the config alone) has the same tensors, of the same shapes
     policy = learner.build_policy(model.observation_space, model.action_space, learner.network_kwargs(SMALL))
@@ -69,10 +71,50 @@ def test_baselines_take_pcdqns_defaults_for_what_they_share() -> None:
 
 
 def test_algo_schema_is_the_registry_by_key() -> None:
-    assert ALGO_SCHEMA["learning_rate"][1] == ("pcdqn", "sb3_dqn", "qrdqn")
-    assert ALGO_SCHEMA["n_steps"][1] == ("pcdqn", "sb3_dqn")
-    assert ALGO_SCHEMA["dueling"][1] == ("pcdqn",) and ALGO_SCHEMA["n_quantiles"][1] == ("pcdqn", "qrdqn")
+    assert ALGO_SCHEMA["learning_rate"].learners == ("pcdqn", "sb3_dqn", "qrdqn")
+    assert ALGO_SCHEMA["n_steps"].learners == ("pcdqn", "sb3_dqn")
+    assert ALGO_SCHEMA["dueling"].learners == ("pcdqn",) and ALGO_SCHEMA["n_quantiles"].learners == ("pcdqn", "qrdqn")
     assert set(ALGO_SCHEMA) == {k for learner in LEARNERS.values() for k in learner.keys}
+    assert ALGO_SCHEMA["batch_size"].check.integer and not ALGO_SCHEMA["gamma"].check.integer
+
+
+def test_the_registry_s_defaults_are_the_algorithms_own() -> None:
+    """The registry states every default (the resolver reads ``gamma`` from it, not from a signature); they
+    are PCDQN's constructor defaults and its policy's ``net_arch``, and the baselines' are PCDQN's too."""
+    signature = inspect.signature(PCDQN.__init__).parameters
+    pcdqn = LEARNERS["pcdqn"]
+    for key, value in pcdqn.defaults.items():
+        expected = pcdqn.network[key] if key in pcdqn.policy_keys else signature[key].default  # policy_kwargs
+        assert value == expected and type(value) is type(expected), key
+    assert pcdqn.defaults["net_arch"] == list(DEFAULT_NET_ARCH) and pcdqn.defaults["dueling_net_arch"] == []
+    assert set(pcdqn.defaults) == set(pcdqn.keys)
+    for name in ("sb3_dqn", "qrdqn"):
+        entry = LEARNERS[name]
+        assert set(entry.defaults) == set(entry.keys)
+        assert all(entry.defaults[k] == pcdqn.defaults[k] for k in entry.keys), name
+    assert LEARNERS["planner"].defaults == {} and not LEARNERS["planner"].has_network
+
+
+def test_the_registry_knows_how_each_learner_packs_and_what_its_network_costs() -> None:
+    from sb3_pcdqn.envs.config import MinefieldConfig
+    from sb3_pcdqn.experiments.network_size import network_cost, saved_numbers
+
+    task = MinefieldConfig()  # obs_dim 34, 8 actions
+    pcdqn, dqn, qr = LEARNERS["pcdqn"], LEARNERS["sb3_dqn"], LEARNERS["qrdqn"]
+    assert isinstance(pcdqn, Learner) and isinstance(dqn, Learner) and isinstance(qr, Learner)
+    assert pcdqn.pack == "sb3_pcdqn.dqn.packed:PackedPCDQN" and dqn.pack is None and qr.pack is None
+    assert isinstance(LEARNERS["planner"], Scripted)
+    run = parse_grid({"name": "g", "variants": {"a": {}, "b": {"learner": "sb3_dqn"}}, "grid": {"seed": [0, 1]}}).runs()
+    keys = [LEARNERS[r.learner].pack_key(r.to_dict()) for r in run]
+    assert keys[0] == keys[1] is not None and keys[2] is None and keys[3] is None
+    # hand-counted: pcdqn [256] with the fused dueling head: 34*256 + 256*(8 + 1); weights and biases x2 nets
+    kwargs = pcdqn.network_kwargs({"net_arch": [256]})
+    assert network_cost(pcdqn, task, kwargs) == (34 * 256 + 256 * 9, 256)
+    assert saved_numbers(pcdqn, task, kwargs) == 2 * (34 * 256 + 256 + 256 * 9 + 9)
+    assert network_cost(dqn, task, {"net_arch": [64, 64]}) == (34 * 64 + 64 * 64 + 64 * 8, 64)
+    assert network_cost(qr, task, {"net_arch": [64], "n_quantiles": 50}) == (34 * 64 + 64 * 400, 400)
+    distributional = pcdqn.network_kwargs({"net_arch": [64], "distributional": True, "n_quantiles": 10})
+    assert network_cost(pcdqn, task, distributional) == (34 * 64 + 64 * (80 + 10), 90)
 
 
 # --- adding a learner: one entry -------------------------------------------------------------------------
@@ -85,6 +127,7 @@ TINY_DQN = Learner(
     keys={**DQN_KEYS, "n_steps": integer(1, 1000)},
     network={"net_arch": [32]},
     policy_keys=("net_arch",),
+    chains=q_chains,
     weights=r"q_net(_target)?\.q_net\.\d",
     description="a tiny_dqn network",
 )

@@ -12,7 +12,8 @@ from sb3_pcdqn import make_minefield_vec_env
 from sb3_pcdqn.baselines.planner import MEMBER, UNREACHABLE, Planner, distance_maps
 from sb3_pcdqn.dqn.trials import TrialRecorder
 from sb3_pcdqn.envs.records import outcome_rates
-from sb3_pcdqn.experiments.learners import LEARNERS
+from sb3_pcdqn.experiments.grid_file import parse_grid
+from sb3_pcdqn.experiments.learners import LEARNERS, Scripted
 
 N_, NE, E, SE, S, SW, W, NW = range(8)
 
@@ -117,4 +118,5 @@ def test_grid_runs_the_planner_and_reports_its_share(tmp_path) -> None:
 
 def test_the_planner_is_registered_without_a_network() -> None:
     planner = LEARNERS["planner"]
-    assert not planner.has_network and planner.keys == {} and not planner.packs
+    assert isinstance(planner, Scripted) and not planner.has_network and planner.keys == {}
+    assert planner.pack_key(parse_grid({"variants": {"p": {"learner": "planner"}}}).runs()[0].to_dict()) is None

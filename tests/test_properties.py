@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from sb3_pcdqn import MinefieldConfig, make_minefield_vec_env
 from sb3_pcdqn.envs.core import MinefieldCore
+from sb3_pcdqn.envs.placement import placement
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 OUTCOME_NAMES = {"arrived", "hit_mine", "collision", "timeout"}
@@ -270,7 +271,7 @@ def test_different_seeds_differ() -> None:
 def test_crowded_fields_place_starts_one_by_one_with_the_invariants(seed: int, n_agents: int, n_targets: int) -> None:
     config = MinefieldConfig(n_agents=n_agents, n_targets=n_targets, id_encoding="scalar")
     core = MinefieldCore(config, n_worlds=3, seed=seed)
-    assert core._one_by_one  # whole-layout rejection would almost never succeed here
+    assert placement(config).one_by_one  # whole-layout rejection would almost never succeed here
     core.reset()
     core.next_trial(np.array([0, 2]))
     S = config.size

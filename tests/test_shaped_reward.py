@@ -14,8 +14,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from test_step_rules import N_, E, S, W, _attractor_sim, cells, make_sim, step
 
-from sb3_pcdqn.envs.config import SHAPED_MARGIN, MinefieldConfig
+from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.envs.core import ARRIVED, COLLISION, DX, DY, HIT_MINE, TIMEOUT
+from sb3_pcdqn.envs.reward import SHAPED_MARGIN
 from sb3_pcdqn.envs.sim import MinefieldSim
 
 
@@ -207,12 +208,11 @@ _TASK = dict(size=st.integers(4, 8), n_agents=st.integers(1, 4), n_mines=st.inte
 
 def _config(task: dict, **knobs) -> MinefieldConfig:
     task = {**task, "min_start_distance": min(task["min_start_distance"], task["size"] - 1)}
-    config = MinefieldConfig(**task, reward="shaped", **knobs)
     try:
-        config.validate()
+        return MinefieldConfig(**task, reward="shaped", **knobs)  # validated on construction
     except ValueError:
         assume(False)
-    return config
+        raise
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -288,24 +288,26 @@ def test_a_grid_run_sets_potential_gamma_to_its_learner_s_gamma(tmp_path) -> Non
         "  paper: {env: {reward: paper}, algo: {gamma: 0.97}}\n"
     )
     runs = {run.cell["variant"]: run for run in load_grid(path).runs()}
-    assert runs["own"].env["potential_gamma"] == 0.97
-    assert runs["default"].env["potential_gamma"] == 0.99  # PCDQN's gamma
-    assert runs["fixed"].env["potential_gamma"] == 0.98  # set by the grid: kept
-    assert runs["paper"].env["potential_gamma"] == 0.99  # the paper form: the knob's own default
+    assert runs["own"].env.potential_gamma == 0.97
+    assert runs["default"].env.potential_gamma == 0.99  # PCDQN's gamma
+    assert runs["fixed"].env.potential_gamma == 0.98  # set by the grid: kept
+    assert runs["paper"].env.potential_gamma == 0.99  # the paper form: the knob's own default
 
 
 def test_a_searched_gamma_carries_the_shaping_discount() -> None:
-    from dataclasses import replace
-
-    from sb3_pcdqn.experiments.config import RunConfig, TrainConfig
+    from sb3_pcdqn.experiments.config import RunSpec, resolve_run
     from sb3_pcdqn.experiments.tune_config import apply_values
 
-    base = dict(MinefieldConfig(size=8, n_agents=2, n_mines=3, reward="shaped").to_dict())
-    run = RunConfig("t", "r", {"variant": "v"}, 0, "pcdqn", base, {"gamma": 0.99}, TrainConfig(trials=10, interval=5))
-    assert apply_values(run, {"algo.gamma": 0.97}).env["potential_gamma"] == 0.97
-    assert apply_values(run, {"algo.gamma": 0.97, "env.potential_gamma": 0.98}).env["potential_gamma"] == 0.98
-    paper = replace(run, env={**base, "reward": "paper"})
-    assert apply_values(paper, {"algo.gamma": 0.97}).env["potential_gamma"] == 0.99
+    task = {"size": 8, "n_agents": 2, "n_mines": 3}
+    run = resolve_run(RunSpec("pcdqn", {**task, "reward": "shaped"}, {"gamma": 0.99}, {"trials": 10, "interval": 5}))
+    assert run.env.potential_gamma == 0.99
+    assert apply_values(run, {"algo.gamma": 0.97}).env.potential_gamma == 0.97
+    assert apply_values(run, {"algo.gamma": 0.97, "env.potential_gamma": 0.98}).env.potential_gamma == 0.98
+    paper = resolve_run(RunSpec("pcdqn", {**task, "reward": "paper"}, {"gamma": 0.99}))
+    assert apply_values(paper, {"algo.gamma": 0.97}).env.potential_gamma == 0.99
+    # a potential_gamma the file sets is the file's: a searched gamma does not move it
+    fixed = resolve_run(RunSpec("pcdqn", {**task, "reward": "shaped", "potential_gamma": 0.98}))
+    assert apply_values(fixed, {"algo.gamma": 0.97}).env.potential_gamma == 0.98
 
 
 def test_a_tune_search_box_must_pass_the_shaped_bounds_at_every_corner(tmp_path) -> None:

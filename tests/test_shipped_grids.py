@@ -29,9 +29,9 @@ def test_paper_grid_is_the_papers_setup() -> None:
     runs = load_grid(GRIDS / "paper.yaml").runs()
     variants = sorted({r.cell["variant"] for r in runs})
     assert variants == sorted(["dqn", "ddqn", "dueling", "per", "d3qn_per", "pcdqn", "sb3_dqn", "qrdqn", "planner"])
-    assert {(r.env["n_agents"], r.env["size"], r.env["n_mines"], r.train.trials) for r in runs} == {(4, 16, 15, 2000)}
+    assert {(r.env.n_agents, r.env.size, r.env.n_mines, r.train.trials) for r in runs} == {(4, 16, 15, 2000)}
     assert sorted({r.seed for r in runs}) == list(range(10))
-    pheromone = {r.cell["variant"]: r.env["pheromone"] for r in runs}
+    pheromone = {r.cell["variant"]: r.env.pheromone for r in runs}
     assert pheromone["pcdqn"] and not any(v for k, v in pheromone.items() if k != "pcdqn")
     learners = {r.cell["variant"]: r.learner for r in runs}
     assert learners["sb3_dqn"] == "sb3_dqn" and learners["qrdqn"] == "qrdqn" and learners["dqn"] == "pcdqn"
@@ -41,26 +41,26 @@ def test_paper_grid_is_the_papers_setup() -> None:
 def test_every_reproduction_grid_has_its_planner_ceiling_on_the_same_layouts() -> None:
     for name in ("paper", "tan2008", "scale", "stigmergy") + SHAPED:
         runs = load_grid(GRIDS / f"{name}.yaml").runs()
-        planned = {(tuple(r.env[k] for k in LAYOUT_KNOBS), r.seed) for r in runs if r.learner == "planner"}
+        planned = {(tuple(getattr(r.env, k) for k in LAYOUT_KNOBS), r.seed) for r in runs if r.learner == "planner"}
         for run in runs:
-            assert (tuple(run.env[k] for k in LAYOUT_KNOBS), run.seed) in planned, (name, run.run_id)
+            assert (tuple(getattr(run.env, k) for k in LAYOUT_KNOBS), run.seed) in planned, (name, run.run_id)
 
 
 @pytest.mark.parametrize(("name", "n_runs"), [("paper_shaped", 100), ("tan2008_shaped", 40), ("scale_shaped", 270)])
 def test_shaped_grid_expands_and_runs_the_shaped_form(name: str, n_runs: int) -> None:
     runs = load_grid(GRIDS / f"{name}.yaml").runs()
     assert len(runs) == n_runs and sorted({r.seed for r in runs}) == list(range(10))
-    assert {(r.env["reward"], r.env["observe_time"]) for r in runs} == {("shaped", True)}
+    assert {(r.env.reward, r.env.observe_time) for r in runs} == {("shaped", True)}
     literal = {r.cell["variant"]: r for r in load_grid(GRIDS / f"{name.removesuffix('_shaped')}.yaml").runs()}
     if name != "scale_shaped":  # the same tasks as the literal grid, variant by variant
         for run in runs:
             if run.cell["variant"] == "pcdqn_off":  # not in the literal grid: pcdqn's values, the medium off
-                assert not run.env["pheromone"]
+                assert not run.env.pheromone
                 continue
             twin = literal[run.cell["variant"]]
-            assert run.learner == twin.learner and run.env["pheromone"] == twin.env["pheromone"]
-            assert {k: run.env[k] for k in LAYOUT_KNOBS + ("actions", "max_steps")} == \
-                   {k: twin.env[k] for k in LAYOUT_KNOBS + ("actions", "max_steps")}
+            assert run.learner == twin.learner and run.env.pheromone == twin.env.pheromone
+            assert {k: getattr(run.env, k) for k in LAYOUT_KNOBS + ("actions", "max_steps")} == \
+                   {k: getattr(twin.env, k) for k in LAYOUT_KNOBS + ("actions", "max_steps")}
 
 
 def _three_digits(value: float) -> float:
@@ -81,14 +81,14 @@ def test_shaped_grids_use_each_learners_own_tuned_values() -> None:
             if run.learner == "planner":
                 continue
             tuned_as = "pcdqn" if run.cell["variant"].startswith("pcdqn") else "d3qn_per"
-            assert run.env["pheromone"] == (tuned_as == "pcdqn" and run.cell["variant"] != "pcdqn_off")
+            assert run.env.pheromone == (tuned_as == "pcdqn" and run.cell["variant"] != "pcdqn_off")
             algo, env = best[tuned_as]
             if run.cell["variant"] == "d3qn_per64":
                 env = {**env, "lambda_": 1.0}
-            assert {k: run.env[k] for k in env} == env, (name, run.run_id)
+            assert {k: getattr(run.env, k) for k in env} == env, (name, run.run_id)
             shared = {k: v for k, v in algo.items() if k != "n_steps" or run.learner != "qrdqn"}  # qrdqn has none
             assert {k: run.algo.get(k) for k in shared} == shared, (name, run.run_id)
-            assert run.env["potential_gamma"] == run.algo["gamma"]
+            assert run.env.potential_gamma == run.algo["gamma"]
 
 
 def test_d3qn_per_64_needs_its_cut_lambda() -> None:
@@ -110,19 +110,19 @@ def test_stigmergy_grid_runs_each_learner_with_its_own_tuned_values_on_both_task
     the hidden task hides the target beyond 3 cells and drops r_range; every learner has its planner."""
     runs = load_grid(GRIDS / "stigmergy.yaml").runs()
     assert len(runs) == 80 and sorted({r.seed for r in runs}) == list(range(10))
-    assert {(r.env["n_agents"], r.env["size"], r.env["n_mines"], r.env["reward"], r.train.trials) for r in runs} == \
+    assert {(r.env.n_agents, r.env.size, r.env.n_mines, r.env.reward, r.train.trials) for r in runs} == \
            {(4, 16, 15, "paper", 2000)}
     for run in runs:
         task, _, learner = run.cell["variant"].partition("_")
-        hidden = (run.env["target_visibility"], run.env["target_radius"], run.env["lambda_"]) == ("radius", 3, 0.0)
+        hidden = (run.env.target_visibility, run.env.target_radius, run.env.lambda_) == ("radius", 3, 0.0)
         assert hidden == (task == "hidden"), run.run_id
-        assert run.env["pheromone"] == (learner == "pcdqn"), run.run_id
+        assert run.env.pheromone == (learner == "pcdqn"), run.run_id
         if learner == "planner":
             assert run.learner == "planner"
             continue
         study = f"{task}_{'pcdqn' if learner.startswith('pcdqn') else 'd3qn_per'}"
         values = yaml.safe_load((REPORTS / "stigmergy" / "tune" / study / "best.yaml").read_text())
-        for section, got in (("algo", run.algo), ("env", run.env)):
+        for section, got in (("algo", run.algo), ("env", run.env.to_dict())):
             want = {k: _three_digits(v) if isinstance(v, float) else v for k, v in values.get(section, {}).items()}
             assert {k: got.get(k) for k in want} == want, (run.run_id, section)
 
@@ -136,7 +136,7 @@ def test_stigmergy_tune_files_give_both_learners_the_same_rl_box_budget_and_seed
         assert {p.name.split(".")[0] for p in set(on.params) - rl_on} == {"env"}
         assert (on.seeds, on.objective_trials, on.base.train.trials) == (off.seeds, off.objective_trials,
                                                                          off.base.train.trials) == ((0, 1), 300, 1000)
-        assert on.base.env["pheromone"] and not off.base.env["pheromone"]
+        assert on.base.env.pheromone and not off.base.env.pheromone
 
 
 #: each shipped file's runs, pinned (count, first 16 hex digits of the SHA-256 of their configs as JSON): a

@@ -365,7 +365,7 @@ def test_sqlite_tune_end_to_end_outputs_feed_train_and_include(tmp_path: Path) -
                                                      sort_keys=False))
     env = load_grid(folder / "grid.yaml").runs()[0].env
     for knob, value in best["env"].items():
-        assert math.isclose(env[knob], value, rel_tol=1e-12), (knob, env[knob], value)
+        assert math.isclose(getattr(env, knob), value, rel_tol=1e-12), (knob, getattr(env, knob), value)
 
     # the same command again: the study resumes, already holds its 3 COMPLETE trials, and runs none
     again = run_cli(["tune", tune.name, "--out", "out", "--trials", 3], tmp_path)

@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 
 from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-from sb3_pcdqn.experiments.config import RunConfig, TrainConfig
+from sb3_pcdqn.experiments.config import RunSpec, resolve_run
 from sb3_pcdqn.experiments.evaluate import evaluate
 from sb3_pcdqn.experiments.run_folder import CONFIG_MEMBER
 from sb3_pcdqn.experiments.runner import build_model, save_model
@@ -40,9 +40,9 @@ LIMIT_S = 20  # one case past this is a hang
 @pytest.fixture(scope="module")
 def model(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """A small trained PCDQN saved as the runner saves it: its bytes, its members, a folder to write cases in."""
-    run = RunConfig(name="fuzz", run_id="pcdqn__seed=0", cell={"variant": "pcdqn"}, seed=0, learner="pcdqn",
-                    env=dict(ENV), algo={"net_arch": [16], "learning_starts": 20, "buffer_size": 500, "batch_size": 8},
-                    train=TrainConfig(trials=5, interval=5, n_worlds=1))
+    spec = RunSpec("pcdqn", dict(ENV), {"net_arch": [16], "learning_starts": 20, "buffer_size": 500, "batch_size": 8},
+                   {"trials": 5, "interval": 5, "n_worlds": 1})
+    run = resolve_run(spec, name="fuzz", run_id="pcdqn__seed=0", cell={"variant": "pcdqn"}, seed=0)
     pcdqn = build_model(run, make_minefield_vec_env(n_worlds=1, seed=0, **ENV))
     pcdqn.learn(60)
     folder = tmp_path_factory.mktemp("fuzz")

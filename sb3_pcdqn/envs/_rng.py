@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sb3_pcdqn.envs.config import short_repr
+from sb3_pcdqn.errors import short_repr
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)

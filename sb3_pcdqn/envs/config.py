@@ -16,11 +16,14 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import reprlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from sb3_pcdqn.envs.reward import REWARD_FORMS, RewardForm
+from sb3_pcdqn.errors import SettingError, short_repr
 
 ACTION_SETS = ("compass8", "turn5")
 # upper bounds that keep one world's arrays (the padded grid, the layout generator's draws over all
@@ -39,10 +42,7 @@ ID_ENCODINGS = ("onehot", "scalar")
 DEPOSIT_MODES = ("arrival", "trail", "path")
 ATTRACTOR_RULES = ("argmax", "proportional")
 ATTRACTOR_REWARDS = ("paper", "potential")
-REWARDS = ("paper", "shaped")
-SHAPED_MARGIN = 1e-3
-"""The least margin, in units of the arrival reward (1), by which the shaped reward's two bounds must hold:
-returns summed in float32 (about 7 digits) then still rank every arrival above every failure."""
+REWARDS = tuple(REWARD_FORMS)
 TARGET_VISIBILITY = ("always", "radius", "never")
 #: the paper's symbols for the knobs named otherwise (an unknown-knob error suggests the knob; tune files take them)
 PAPER_SYMBOLS = {"rho": "evaporation", "kappa": "diffusion", "lambda": "lambda_"}
@@ -161,11 +161,10 @@ class MinefieldConfig:
                             for match in ([PAPER_SYMBOLS[name]] if name in PAPER_SYMBOLS
                                           else difflib.get_close_matches(name[:100], known, n=3))})
             hint = f"; did you mean {', '.join(close)}?" if close else ""
-            raise ValueError(f"unknown minefield knob(s) {', '.join(map(short_repr, unknown))}{hint} "
-                             f"(the {len(known)} knobs: MinefieldConfig's fields, docs/environment.md, Knobs)")
-        config = cls(**kwargs)
-        config.validate()
-        return config
+            raise SettingError(f"unknown minefield knob(s) {', '.join(map(short_repr, unknown))}{hint} "
+                               f"(the {len(known)} knobs: MinefieldConfig's fields, docs/environment.md, Knobs)",
+                               keys=tuple(str(name) for name in unknown))
+        return cls(**kwargs)  # validated by __post_init__
 
     def replace(self, **changes: Any) -> MinefieldConfig:
         """A validated copy with some knobs changed."""
@@ -178,12 +177,6 @@ class MinefieldConfig:
     @property
     def n_actions(self) -> int:
         return 8 if self.actions == "compass8" else 5
-
-    @property
-    def terminal_timeout(self) -> bool:
-        """Whether a time-out ends an agent's trial as a terminal state (``reward="shaped"``: potential 0,
-        no bootstrap) rather than as a truncation (``reward="paper"``)."""
-        return self.reward == "shaped"
 
     @property
     def obs_dim(self) -> int:
@@ -205,145 +198,170 @@ class MinefieldConfig:
         """Observation columns of the patch: one channel, or two with ``presence``."""
         return self.patch_cells * (2 if self.presence else 1)
 
+    @property
+    def reward_form(self) -> RewardForm:
+        """The :class:`~sb3_pcdqn.envs.reward.RewardForm` that ``reward`` names (its step reward, time-out
+        rule and bounds)."""
+        return REWARD_FORMS[self.reward]
+
     # ---------------------------------------------------------------- validation
+    def __post_init__(self) -> None:
+        self.validate()  # every MinefieldConfig is valid: a world never re-checks its config
+
     def validate(self) -> None:
-        """Raise ``ValueError`` naming the first knob outside its allowed range."""
-        _int_in("size", self.size, 2, MAX_SIZE, f"[2, {MAX_SIZE}]")
-        _int_in("n_agents", self.n_agents, 1, MAX_AGENTS, f"[1, {MAX_AGENTS}]")
-        _int_at_least("n_mines", self.n_mines, 0)
-        _int_in("n_targets", self.n_targets, 1, self.n_agents, "1..n_agents")
-        _int_in("max_steps", self.max_steps, 1, MAX_STEPS, f"[1, {MAX_STEPS}]")
-        _int_in("sense_range", self.sense_range, 1, MAX_SENSE_RANGE, f"[1, {MAX_SENSE_RANGE}]")
-        _choice("actions", self.actions, ACTION_SETS)
-        _int_in("min_start_distance", self.min_start_distance, 0, self.size - 1, "0..size-1")
-        _choice("id_encoding", self.id_encoding, ID_ENCODINGS)
+        """Raise :class:`~sb3_pcdqn.errors.SettingError` for the first knob outside its own range (in field
+        order), then for the first limit between knobs that fails (``relational``)."""
+        for f in dataclasses.fields(self):
+            if f.name not in _BOUNDED_BY_OTHERS:
+                check_knob(f.name, getattr(self, f.name))
+        # knobs whose range another knob bounds: the message gives the whole range; relational if the value
+        # is within the knob's own range (so another config may allow it)
+        _bounded(_int_in, "n_targets", self.n_targets, 1, self.n_agents, "1..n_agents", ("n_agents",))
+        _bounded(_int_in, "min_start_distance", self.min_start_distance, 0, self.size - 1, "0..size-1", ("size",))
+        _bounded(_real_in, "eps_max", self.eps_max, self.eps_min, math.inf, "(eps_min, inf)", ("eps_min",), True)
+        _bounded(_real_in, "eps_0", self.eps_0, 0.0, self.eps_max, "(0, eps_max]", ("eps_max",), True)
+        _bounded(_int_in, "patch_radius", self.patch_radius, 0, self.sense_range, "0..sense_range", ("sense_range",))
         cells = self.size * self.size
         if self.n_agents + self.n_targets > cells:
-            raise ValueError(
+            raise SettingError(
                 f"n_agents={self.n_agents} and n_targets={self.n_targets} cannot fit: a {self.size}x{self.size} "
-                f"field has {cells} cells and needs n_agents + n_targets <= {cells}"
-            )
+                f"field has {cells} cells and needs n_agents + n_targets <= {cells}",
+                keys=("n_agents", "n_targets", "size"), relational=True)
         free = cells - self.n_agents - self.n_targets
         if self.n_mines > free:
-            raise ValueError(
+            raise SettingError(
                 f"n_mines={self.n_mines} cannot fit: a {self.size}x{self.size} field with "
-                f"{self.n_agents} agents and {self.n_targets} targets holds at most {free} mines"
-            )
-        _real_in("turn_penalty", self.turn_penalty, 0.0, math.inf, "[0, inf)")
-        _real_in("stop_penalty", self.stop_penalty, 0.0, math.inf, "[0, inf)")
-        _real_in("sigma", self.sigma, 0.0, 1.0, "[0, 1]")
-        if self.reward == "shaped":  # a potential's scale, not a per-step cost: bounded by the shaped bounds
-            _real_in("lambda_", self.lambda_, 0.0, math.inf, "[0, inf) under reward='shaped'")
-        else:
-            _real_in("lambda_", self.lambda_, 0.0, 1.0, "[0, 1]")
-        _real_in("beta", self.beta, 0.0, 1.0, "[0, 1]")
-        if not isinstance(self.pheromone, bool):
-            raise ValueError(f"pheromone must be true or false, got {short_repr(self.pheromone)}")
-        _choice("deposit", self.deposit, DEPOSIT_MODES)
-        _real_in("evaporation", self.evaporation, 0.0, 1.0, "(0, 1]", open_low=True)
-        _real_in("diffusion", self.diffusion, 0.0, 1.0, "[0, 1]")
-        _real_in("eps_min", self.eps_min, 0.0, math.inf, "[0, inf)")
-        _real_in("eps_max", self.eps_max, self.eps_min, math.inf, "(eps_min, inf)", open_low=True)
-        _real_in("eps_0", self.eps_0, 0.0, self.eps_max, "(0, eps_max]", open_low=True)
-        _real_in("gauss_a", self.gauss_a, 0.0, math.inf, "(0, inf)", open_low=True)
-        _real_in("gauss_b", self.gauss_b, -math.inf, math.inf, "a finite number")
-        _real_in("c", self.c, 0.0, math.inf, "(0, inf)", open_low=True)
-        _choice("attractor_rule", self.attractor_rule, ATTRACTOR_RULES)
-        _choice("attractor_reward", self.attractor_reward, ATTRACTOR_REWARDS)
-        _real_in("potential_gamma", self.potential_gamma, 0.0, 1.0, "[0, 1]")
-        _choice("reward", self.reward, REWARDS)
-        _real_in("timeout_penalty", self.timeout_penalty, 0.0, 1.0, "[0, 1]")
-        if not isinstance(self.observe_time, bool):
-            raise ValueError(f"observe_time must be true or false, got {short_repr(self.observe_time)}")
-        _choice("target_visibility", self.target_visibility, TARGET_VISIBILITY)
-        _int_in("target_radius", self.target_radius, 0, MAX_SENSE_RANGE, f"[0, {MAX_SENSE_RANGE}]")
-        if not isinstance(self.presence, bool):
-            raise ValueError(f"presence must be true or false, got {short_repr(self.presence)}")
-        _real_in("presence_evaporation", self.presence_evaporation, 0.0, 1.0, "(0, 1]", open_low=True)
-        _int_in("patch_radius", self.patch_radius, 0, self.sense_range, "0..sense_range")
+                f"{self.n_agents} agents and {self.n_targets} targets holds at most {free} mines",
+                keys=("n_mines", "size", "n_agents", "n_targets"), relational=True)
         if self.presence and self.patch_radius == 0:
-            raise ValueError("presence needs patch_radius >= 1: the presence channel is observed only through "
-                             "the patch (set patch_radius, or presence: false)")
-        if self.reward == "shaped":
-            self._check_shaped_bounds()
+            raise SettingError("presence needs patch_radius >= 1: the presence channel is observed only through "
+                               "the patch (set patch_radius, or presence: false)",
+                               keys=("presence", "patch_radius"), relational=True)
+        self.reward_form.check(self)
 
-    def _check_shaped_bounds(self) -> None:
-        """The two inequalities that make arriving the best outcome of a trial under ``reward="shaped"``
-        (derived in docs/environment.md, "The shaped reward"): the most a trial's step costs can add up
-        to, ``turn_penalty + stop_penalty + sigma``, must stay below what separates the latest arrival
-        from the mildest failure, a time-out at the last step (discounted), and below what separates
-        arriving from failing once the potential terms' undiscounted slack is counted."""
-        costs = self.turn_penalty + self.stop_penalty + self.sigma
-        beta = self.beta if self.pheromone else 0.0
-        gamma, steps, gap = self.potential_gamma, self.max_steps, 1.0 + self.timeout_penalty
-        least_gap = gamma ** (steps - 1) * gap
-        if not costs + SHAPED_MARGIN <= least_gap:
-            raise ValueError(
-                f"reward='shaped' needs turn_penalty + stop_penalty + sigma ({costs:.4g}, the most a trial's step "
-                f"costs add up to) at least {SHAPED_MARGIN:g} below potential_gamma ** (max_steps - 1) * (1 + "
-                f"timeout_penalty) ({least_gap:.4g}, what an arrival is worth against a time-out, both at the last "
-                "step); lower those weights or max_steps, or raise potential_gamma or timeout_penalty"
-            )
-        slack = (1.0 - gamma) * (steps - 1) * (self.lambda_ + beta)
-        if not costs + slack + SHAPED_MARGIN <= gap:
-            raise ValueError(
-                f"reward='shaped' needs turn_penalty + stop_penalty + sigma + (1 - potential_gamma) * (max_steps - 1)"
-                f" * (lambda_ + beta) ({costs + slack:.4g}) at least {SHAPED_MARGIN:g} below 1 + timeout_penalty "
-                f"({gap:.4g}), the gap between arriving and the mildest failure, so that no undiscounted trial sum "
-                "of a failure beats an arrival; lower those weights or max_steps, or raise potential_gamma or "
-                "timeout_penalty"
-            )
+
+def check_knob(name: str, value: Any) -> None:
+    """Raise :class:`~sb3_pcdqn.errors.SettingError` (not relational) if ``value`` is outside what knob
+    ``name`` allows on its own, whatever the other knobs: its type, its choices, its absolute range. The
+    limits between knobs (``n_targets <= n_agents``, the shaped reward's bounds) are checked by
+    :meth:`MinefieldConfig.validate`."""
+    if name not in _OWN:
+        raise SettingError(f"unknown minefield knob {short_repr(name)}", keys=(str(name),))
+    _OWN[name](name, value)
+
+
+_BOUNDED_BY_OTHERS = ("n_targets", "min_start_distance", "eps_max", "eps_0", "patch_radius")
+
+
+def _bounded(check: Callable[..., None], name: str, value: Any, low: Any, high: Any, text: str,
+             others: tuple[str, ...], open_low: bool = False) -> None:
+    """``check`` (:func:`_int_in` or :func:`_real_in`) of a knob whose range ``others`` bound: a value
+    outside the knob's own range is its own fault, one inside it the relation's."""
+    try:
+        check_knob(name, value)
+    except SettingError:
+        others = ()
+    if check is _real_in:
+        _real_in(name, value, low, high, text, open_low, others, relational=bool(others))
+    else:
+        _int_in(name, value, low, high, text, others, relational=bool(others))
+
+
+def _own_int(low: int, high: int | None = None) -> Callable[[str, Any], None]:
+    if high is None:
+        return lambda name, value: _int_at_least(name, value, low)
+    return lambda name, value: _int_in(name, value, low, high, f"[{low}, {high}]")
+
+
+def _own_real(low: float, high: float, text: str, open_low: bool = False) -> Callable[[str, Any], None]:
+    return lambda name, value: _real_in(name, value, low, high, text, open_low)
+
+
+def _own_choice(allowed: tuple[str, ...]) -> Callable[[str, Any], None]:
+    return lambda name, value: _choice(name, value, allowed)
+
+
+def _own_bool(name: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise SettingError(f"{name} must be true or false, got {short_repr(value)}", keys=(name,))
+
+
+_OWN: dict[str, Callable[[str, Any], None]] = {
+    "size": _own_int(2, MAX_SIZE),
+    "n_agents": _own_int(1, MAX_AGENTS),
+    "n_mines": _own_int(0),
+    "n_targets": _own_int(1),
+    "max_steps": _own_int(1, MAX_STEPS),
+    "sense_range": _own_int(1, MAX_SENSE_RANGE),
+    "actions": _own_choice(ACTION_SETS),
+    "min_start_distance": _own_int(0),
+    "id_encoding": _own_choice(ID_ENCODINGS),
+    "turn_penalty": _own_real(0.0, math.inf, "[0, inf)"),
+    "stop_penalty": _own_real(0.0, math.inf, "[0, inf)"),
+    "sigma": _own_real(0.0, 1.0, "[0, 1]"),
+    "lambda_": _own_real(0.0, math.inf, "[0, inf) ([0, 1] under reward='paper')"),
+    "beta": _own_real(0.0, 1.0, "[0, 1]"),
+    "pheromone": _own_bool,
+    "deposit": _own_choice(DEPOSIT_MODES),
+    "evaporation": _own_real(0.0, 1.0, "(0, 1]", open_low=True),
+    "diffusion": _own_real(0.0, 1.0, "[0, 1]"),
+    "eps_0": _own_real(0.0, math.inf, "(0, eps_max]", open_low=True),
+    "eps_min": _own_real(0.0, math.inf, "[0, inf)"),
+    "eps_max": _own_real(0.0, math.inf, "(eps_min, inf)", open_low=True),
+    "gauss_a": _own_real(0.0, math.inf, "(0, inf)", open_low=True),
+    "gauss_b": _own_real(-math.inf, math.inf, "a finite number"),
+    "c": _own_real(0.0, math.inf, "(0, inf)", open_low=True),
+    "attractor_rule": _own_choice(ATTRACTOR_RULES),
+    "attractor_reward": _own_choice(ATTRACTOR_REWARDS),
+    "potential_gamma": _own_real(0.0, 1.0, "[0, 1]"),
+    "reward": _own_choice(REWARDS),
+    "timeout_penalty": _own_real(0.0, 1.0, "[0, 1]"),
+    "observe_time": _own_bool,
+    "target_visibility": _own_choice(TARGET_VISIBILITY),
+    "target_radius": _own_int(0, MAX_SENSE_RANGE),
+    "presence": _own_bool,
+    "presence_evaporation": _own_real(0.0, 1.0, "(0, 1]", open_low=True),
+    "patch_radius": _own_int(0, MAX_SENSE_RANGE),
+}
+"""Each knob's own check: its type and the range it allows whatever the other knobs are."""
 
 
 def check_n_worlds(n_worlds: Any, config: MinefieldConfig) -> int:
-    """``n_worlds`` as an int, or a ``ValueError``: an integer >= 1 whose padded grids fit in memory."""
+    """``n_worlds`` as an int, or a ``SettingError``: an integer >= 1 whose padded grids fit in memory."""
     if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
-        raise ValueError(f"n_worlds must be an integer >= 1, got {short_repr(n_worlds)}")
+        raise SettingError(f"n_worlds must be an integer >= 1, got {short_repr(n_worlds)}", keys=("n_worlds",))
     side = config.size + 2 * config.sense_range
     if int(n_worlds) * side * side > MAX_WORLD_CELLS:
-        raise ValueError(f"n_worlds must be at most {MAX_WORLD_CELLS // (side * side)} for a {config.size}x"
-                         f"{config.size} field with sense_range {config.sense_range} (at most {MAX_WORLD_CELLS} "
-                         f"padded cells in all worlds), got {short_repr(n_worlds)}")
+        raise SettingError(f"n_worlds must be at most {MAX_WORLD_CELLS // (side * side)} for a {config.size}x"
+                           f"{config.size} field with sense_range {config.sense_range} (at most {MAX_WORLD_CELLS} "
+                           f"padded cells in all worlds), got {short_repr(n_worlds)}",
+                           keys=("n_worlds", "size", "sense_range"), relational=True)
     walked = config.n_agents * (config.max_steps + 1)
     if config.deposit == "path" and int(n_worlds) * walked > MAX_PATH_CELLS:
-        raise ValueError(f"n_worlds must be at most {MAX_PATH_CELLS // walked} with deposit='path', {config.n_agents} "
-                         f"agents and max_steps {config.max_steps} (the paths of all agents, at most {MAX_PATH_CELLS} "
-                         f"cells), got {short_repr(n_worlds)}")
+        raise SettingError(f"n_worlds must be at most {MAX_PATH_CELLS // walked} with deposit='path', "
+                           f"{config.n_agents} agents and max_steps {config.max_steps} (the paths of all agents, at "
+                           f"most {MAX_PATH_CELLS} cells), got {short_repr(n_worlds)}",
+                           keys=("n_worlds", "deposit", "n_agents", "max_steps"), relational=True)
     return int(n_worlds)
-
-
-def short_repr(value: Any, limit: int = 60) -> str:
-    """A short one-line repr of ``value`` for error messages (long or nested values are cut)."""
-    try:
-        text = _SHORT.repr(value)
-    except Exception:  # an int too long for repr, or an object whose repr fails
-        text = f"<an integer of {value.bit_length()} bits>" if isinstance(value, int) else f"<{type(value).__name__}>"
-    text = " ".join(text.splitlines())  # reprs of custom objects may span lines
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _repr_settings() -> reprlib.Repr:
-    short = reprlib.Repr()
-    short.maxlevel, short.maxdict, short.maxlist, short.maxtuple, short.maxset = 2, 4, 6, 6, 6
-    short.maxstring, short.maxlong, short.maxother = 40, 40, 40
-    return short
-
-
-_SHORT = _repr_settings()
 
 
 def _int_at_least(name: str, value: Any, low: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {short_repr(value)}")
+        raise SettingError(f"{name} must be an integer >= {low}, got {short_repr(value)}", keys=(name,))
 
 
-def _int_in(name: str, value: Any, low: int, high: int, text: str) -> None:
+def _int_in(name: str, value: Any, low: int, high: int, text: str, others: tuple[str, ...] = (),
+            relational: bool = False) -> None:
+    """``others``: the knobs the bounds come from."""
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         here = "" if text == f"[{low}, {high}]" else f" (here {low}..{high})"
-        raise ValueError(f"{name} must be an integer in {text}{here}, got {short_repr(value)}")
+        raise SettingError(f"{name} must be an integer in {text}{here}, got {short_repr(value)}",
+                           keys=(name, *others), relational=relational)
 
 
-def _real_in(name: str, value: Any, low: float, high: float, text: str, open_low: bool = False) -> None:
+def _real_in(name: str, value: Any, low: float, high: float, text: str, open_low: bool = False,
+             others: tuple[str, ...] = (), relational: bool = False) -> None:
+    """``others``: the knobs the bounds come from."""
     try:
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     except OverflowError:  # an int beyond every float
@@ -351,9 +369,11 @@ def _real_in(name: str, value: Any, low: float, high: float, text: str, open_low
     if ok:
         ok = (value > low if open_low else value >= low) and value <= high
     if not ok:
-        raise ValueError(f"{name} must be a number in {text}, got {short_repr(value)}")
+        raise SettingError(f"{name} must be a number in {text}, got {short_repr(value)}",
+                           keys=(name, *others), relational=relational)
 
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
     if not isinstance(value, str) or value not in allowed:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {short_repr(value)}")
+        raise SettingError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {short_repr(value)}",
+                           keys=(name,))

@@ -45,6 +45,7 @@ import numpy as np
 from sb3_pcdqn.envs import _rng
 from sb3_pcdqn.envs._rng import seed_groups
 from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds
+from sb3_pcdqn.envs.placement import placement
 
 DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
 DY = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
@@ -55,7 +56,6 @@ OUTCOMES = ("arrived", "hit_mine", "collision", "timeout")  # codes 1..4
 
 _WALL, _AGENT = np.uint8(1), np.uint8(2)
 _MAX_PLACEMENT_ATTEMPTS = 1000
-_MIN_ACCEPT_RATE = 0.05
 _STUCK_CHECK_ROUNDS = 16  # one-by-one start placement looks for layouts it cannot finish this often
 _MINE_STREAM = 1 << 20  # attempt counter reserved for the mine draw
 
@@ -90,8 +90,7 @@ class MinefieldCore:
     """
 
     def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | Sequence[int] | None = None) -> None:
-        config.validate()
-        self.config = config
+        self.config = config  # valid by construction (MinefieldConfig.__post_init__)
         self.n_worlds = K = check_n_worlds(n_worlds, config)
         N, T, M, S, R = config.n_agents, config.n_targets, config.n_mines, config.size, config.sense_range
         self.N, self.T, self.M, self.S, self.R = N, T, M, S, R
@@ -115,8 +114,11 @@ class MinefieldCore:
         self._cell_base = (self._world_base + R * P + R)[:, None]  # flat index of (0, 0) per world
         self._cells = np.zeros((K, N), dtype=np.int64)  # flat padded index of every agent's cell
         self._own_target_cell = np.zeros((K, N), dtype=np.int64)
-        self._turn_coef = -config.turn_penalty / 4.0
-        self._range_coef = -config.lambda_ / (S * np.sqrt(2.0))
+        self.reward_form = form = config.reward_form  # the step reward, and whether a time-out is terminal
+        self.timeout_truncates = not form.terminal_timeout  # else a time-out is a terminal failure
+        self._step_reward = form.step_reward
+        self.turn_coef = -config.turn_penalty / 4.0  # r_turn per 45-degree step turned
+        self.range_coef = -config.lambda_ / (S * np.sqrt(2.0))  # r_range (and the shaped potential) per cell
         self._slot_ids = np.arange(K * N, dtype=np.int64)
 
         self.x = np.zeros((K, N), dtype=np.int64)
@@ -140,57 +142,9 @@ class MinefieldCore:
         self._stock_starts = np.zeros((K, self._depth, N), dtype=np.int64)
         self._stock_targets = np.zeros((K, self._depth, T), dtype=np.int64)
         self._set_seed(seed)
-        self._check_placement_feasible()
+        self._placement = placement(config)  # how starts are drawn (raises SettingError for a field too crowded)
 
     # ------------------------------------------------------------------ placement
-    def _check_placement_feasible(self) -> None:
-        """Choose how starts are drawn, and refuse a field where they almost never fit.
-
-        Whole layouts are redrawn while at least 5% of them are valid (exactly uniform over valid
-        layouts). Below that (large teams on small fields) each start that violates the distance or
-        clashes is redrawn on its own (:meth:`_draw_starts_one_by_one`); that mode in turn needs at
-        least 5% of single draws to fit, else the field is a ``ValueError``.
-        """
-        n_try = 512
-        probe = _rng.hash_keys(0x5EED, np.arange(n_try, dtype=np.int64))
-        rate = float(self._draw_agents(probe)[-1].mean())
-        self._one_by_one = rate < _MIN_ACCEPT_RATE
-        if self._one_by_one:
-            targets, fits = self._draw_targets(probe)
-            own = targets[:, self.agent_target[0]]
-            cells = self.S * self.S
-            far = (cells - self._near_count(own)[fits]).sum() / (fits.sum() * cells) if fits.any() else 0.0
-            single = float(far) - (self.N + self.T) / (self.S * self.S)
-            if fits.mean() < _MIN_ACCEPT_RATE or single < _MIN_ACCEPT_RATE:
-                c = self.config
-                raise ValueError(
-                    f"min_start_distance={c.min_start_distance} cannot be met reliably on a {c.size}x{c.size} "
-                    f"field with {c.n_agents} agents and {c.n_targets} targets ({max(single, 0.0):.1%} of "
-                    f"single placements succeed; at least {_MIN_ACCEPT_RATE:.0%} needed): lower min_start_distance"
-                )
-            self._attempts_per_round = int(np.clip(np.ceil(np.log(0.01) / np.log(1.0 - fits.mean() + 1e-12)), 1, 64))
-            return
-        per_round = np.log(0.01) / np.log(1.0 - rate) if rate < 1.0 else 1.0
-        self._attempts_per_round = int(np.clip(np.ceil(per_round), 1, 64))
-
-    def _draw_targets(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(B, T) distinct target cells per key, uniformly drawn, and whether each set leaves every
-        target at least as many free cells at min_start_distance as agents head for it."""
-        S, T = self.S, self.T
-        targets = np.argpartition(_rng.hash_seq(keys, S * S), T - 1, axis=1)[:, :T]
-        room = S * S - self._near_count(targets) - T  # targets may fall in the ring
-        need = np.bincount(self.agent_target, minlength=T)
-        return targets, np.asarray((room >= need[None, :]).all(axis=1))
-
-    def _near_count(self, cells: np.ndarray) -> np.ndarray:
-        """For each flat cell of ``cells`` (any shape), how many cells are nearer to it than
-        min_start_distance (Chebyshev): a square around it, cut by the field's edge."""
-        S, d = self.S, self.config.min_start_distance
-        x, y = cells % S, cells // S
-        wide = np.minimum(x + d - 1, S - 1) - np.maximum(x - d + 1, 0) + 1
-        high = np.minimum(y + d - 1, S - 1) - np.maximum(y - d + 1, 0) + 1
-        return np.maximum(wide, 0) * np.maximum(high, 0)
-
     def _draw_starts_one_by_one(self, keys: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """(B, N) starts for crowded fields: every start that is too near its target or clashes with a
         target or another start is redrawn on its own (the lowest agent index keeps a contested cell).
@@ -237,25 +191,8 @@ class MinefieldCore:
                               np.abs(cells[:, None, :] // S - o[:, :, None] // S))
             return ((cheb >= d) & (cells >= 0)[:, None, :]).sum(axis=2)
 
-        free = S * S - self._near_count(o) - far_count(targets[rows]) - far_count(starts[rows])
+        free = S * S - self._placement.near_count(o) - far_count(targets[rows]) - far_count(starts[rows])
         return rows[(pending[rows] & (free <= 0)).any(axis=1)]
-
-    def _draw_agents(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One attempt per key at starts (B, N) and targets (B, T) as flat cells, and whether it is valid.
-
-        Valid: all N + T cells distinct and every start at least min_start_distance (Chebyshev)
-        from its agent's target.
-        """
-        S, N = self.S, self.N
-        cells = (_rng.hash_seq(keys, N + self.T) >> np.uint64(1)) % np.uint64(S * S)
-        cells = cells.astype(np.int64)
-        starts, targets = cells[:, :N], cells[:, N:]
-        ordered = np.sort(cells, axis=1)
-        distinct = (ordered[:, 1:] != ordered[:, :-1]).all(axis=1)
-        own = targets[:, self.agent_target]
-        cheb = np.maximum(np.abs(starts % S - own % S), np.abs(starts // S - own // S))
-        ok = distinct & (cheb >= self.config.min_start_distance).all(axis=1)
-        return starts, targets, ok
 
     def _draw_mines(self, keys: np.ndarray, taken: np.ndarray) -> np.ndarray:
         """(L, M) flat mine cells, distinct and off the ``taken`` cells: a uniformly drawn set per key.
@@ -276,11 +213,11 @@ class MinefieldCore:
         (attempt a of trial t in world w is a pure function of (seed, w, t, a), the first valid one is
         taken), then the mines uniformly among the remaining cells. Since every valid (starts, targets)
         leaves the same number of mine sets, this is the same law as rejecting whole layouts. On fields
-        too crowded for that, starts are drawn one by one (see :meth:`_check_placement_feasible`).
+        too crowded for that, starts are drawn one by one (see :class:`~sb3_pcdqn.envs.placement.Placement`).
         """
-        A = self._attempts_per_round
+        A = self._placement.attempts_per_round
         L = worlds.size
-        if self._one_by_one:
+        if self._placement.one_by_one:
             targets = np.empty((L, self.T), dtype=np.int64)
             keys = np.empty(L, dtype=np.uint64)
             pending = np.arange(L)
@@ -290,7 +227,7 @@ class MinefieldCore:
                     raise RuntimeError(f"target placement failed {first} times")
                 counter = (trials[pending][:, None] << 21) + np.arange(first, first + A)[None, :]
                 attempt_keys = _rng.hash_counter(self._world_keys[worlds[pending]][:, None], counter)
-                tg, fits = self._draw_targets(attempt_keys.reshape(-1))
+                tg, fits = self._placement.draw_targets(attempt_keys.reshape(-1))
                 fits = fits.reshape(-1, A)
                 found = fits.any(axis=1)
                 pick = (np.arange(pending.size) * A + fits.argmax(axis=1))[found]
@@ -311,7 +248,7 @@ class MinefieldCore:
             attempts = np.arange(first, first + A, dtype=np.int64)
             counter = (trials[pending][:, None] << 21) + attempts[None, :]  # attempts < 2**20
             keys = _rng.hash_counter(self._world_keys[worlds[pending]][:, None], counter)
-            st, tg, ok = self._draw_agents(keys.reshape(-1))
+            st, tg, ok = self._placement.draw_agents(keys.reshape(-1))
             ok = ok.reshape(-1, A)
             found = ok.any(axis=1)
             pick = (np.arange(pending.size) * A + ok.argmax(axis=1))[found]
@@ -511,40 +448,10 @@ class MinefieldCore:
         self._grid_flat[cells[still]] = _AGENT
         sonar = self.sonar(cells=cells)
 
-        # 5. reward, eq. 11-13 (reward="paper") or the shaped form
-        if c.reward == "paper":
-            dx = self.x[:, :, None] - self.target_x[:, None, :]
-            dy = self.y[:, :, None] - self.target_y[:, None, :]
-            near = np.sqrt((dx * dx + dy * dy).min(axis=2))  # (K, N) distance to the nearest target
-            n_on = np.maximum(still.sum(axis=1), 1)
-            r_range = self._range_coef * (near * still).sum(axis=1) / n_on  # (K,)
-            shaped = r_range[:, None] + self._turn_coef * turn_steps - c.sigma * sonar.max(axis=0)
-            if c.stop_penalty:
-                shaped -= c.stop_penalty * stopped
-            reward = np.where(still, shaped, 0.0).astype(np.float32)
-        else:
-            reward = self._shaped_reward(x0, y0, was_active, self.active, still, turn_steps, stopped, sonar)
-            reward[timed_out] -= c.timeout_penalty  # a time-out is a failure under the shaped form
+        # 5. reward: the form's step reward (eq. 11-13 under reward="paper"), then the terminal rewards
+        reward = self._step_reward(self, x0, y0, was_active, still, timed_out, turn_steps, stopped, sonar)
         reward[arrived] += 1.0
         reward[hit | collided] -= 1.0
         if timed_out.any():  # the survivors leave the field at the time limit
             self._grid_flat[cells[timed_out]] = 0
         return StepResult(was_active, out, world_done, reward, still, sonar)
-
-    def _shaped_reward(self, x0: np.ndarray, y0: np.ndarray, was_active: np.ndarray, stays: np.ndarray,
-                       otherwise: np.ndarray, turn_steps: np.ndarray, stopped: np.ndarray,
-                       sonar: np.ndarray) -> np.ndarray:
-        """``reward="shaped"`` without its terminal rewards (K, N): the step costs of the agents in the
-        otherwise branch (``otherwise``: on the field after the move, time-outs included), divided by
-        ``max_steps``, plus F_range = potential_gamma Phi(s') - Phi(s) for every agent that was on the field,
-        Phi = -lambda_ * (distance to its own target) / (size sqrt 2), and Phi(s') = 0 on an agent's terminal
-        step (``stays`` is False: it arrived, hit a mine, collided or timed out)."""
-        c = self.config
-        costs = self._turn_coef * turn_steps - c.sigma * sonar.max(axis=0)
-        if c.stop_penalty:
-            costs = costs - c.stop_penalty * stopped
-        before = self._range_coef * np.hypot(x0 - self.own_target_x, y0 - self.own_target_y)
-        after = self._range_coef * np.hypot(self.x - self.own_target_x, self.y - self.own_target_y)
-        shaping = c.potential_gamma * np.where(stays, after, 0.0) - before
-        reward = np.where(otherwise, costs / c.max_steps, 0.0) + np.where(was_active, shaping, 0.0)
-        return reward.astype(np.float32)

@@ -69,8 +69,8 @@ from pettingzoo import AECEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import BaseWrapper, OrderEnforcingWrapper
 
-from sb3_pcdqn.envs.config import short_repr
 from sb3_pcdqn.envs.parallel_env import MinefieldParallelEnv, check_action
+from sb3_pcdqn.errors import short_repr
 
 __all__ = ["env", "parallel_env", "raw_env"]
 

@@ -45,10 +45,11 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
+from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.envs.core import OUTCOMES, TIMEOUT
 from sb3_pcdqn.envs.render import render_world
 from sb3_pcdqn.envs.sim import MinefieldSim
+from sb3_pcdqn.errors import short_repr
 
 _LISTED = 5  # names an error message lists before it says how many more there are
 
@@ -137,7 +138,7 @@ class MinefieldParallelEnv(ParallelEnv):
         self._obs = obs[0]
         out = res.outcome[0]
         observations, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
-        truncates = not self.sim.config.terminal_timeout
+        truncates = self.sim.core.timeout_truncates
         for name in acting:
             i = self._index[name]
             code = int(out[i])

@@ -156,8 +156,8 @@ class MinefieldSim:
         """
         c, core = self.config, self.core
         held_x, held_y, held_has = self.att_x, self.att_y, self.att_has
-        potential_form = c.reward == "shaped" or c.attractor_reward == "potential"
-        potential = self.field is not None and c.beta > 0.0 and potential_form
+        form = core.reward_form
+        potential = self.field is not None and c.beta > 0.0 and form.potential_attractor(c)
         if potential:
             before = np.where(held_has, c.beta / np.maximum(1.0, np.hypot(core.x - held_x, core.y - held_y)), 0.0)
         res = core.step(actions)
@@ -184,7 +184,7 @@ class MinefieldSim:
             self._select(res.otherwise)
             if potential:
                 # Phi(s') = 0 off the field; a terminal time-out has left it, a truncated one has not
-                has = self.att_has & (core.active if c.terminal_timeout else res.otherwise)
+                has = self.att_has & (core.active if form.terminal_timeout else res.otherwise)
                 d = np.hypot(core.x - self.att_x, core.y - self.att_y)
                 after = np.where(has, c.beta / np.maximum(1.0, d), 0.0)
                 shaping = np.where(res.was_active, c.potential_gamma * after - before, 0.0)

@@ -41,10 +41,11 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
+from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.envs.core import ARRIVED, OUTCOMES, TIMEOUT
 from sb3_pcdqn.envs.records import TrialRecord
 from sb3_pcdqn.envs.sim import MinefieldSim
+from sb3_pcdqn.errors import short_repr
 
 
 class MinefieldVecEnv(VecEnv):
@@ -128,7 +129,7 @@ class MinefieldVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{"padding": True} if p else {} for p in (~was_active).tolist()]
         if finished.size:
             now = round(time.time() - self._t_start, 6)
-            truncates = not self.config.terminal_timeout
+            truncates = self.sim.core.timeout_truncates
             rets = self._agent_return.reshape(n)[finished].tolist()
             lens = self._agent_length.reshape(n)[finished].tolist()
             for j, (i, code) in enumerate(zip(finished.tolist(), outcome[finished].tolist())):

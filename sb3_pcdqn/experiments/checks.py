@@ -1,8 +1,10 @@
-"""Value checks of config keys: each a function that returns the value it accepts and the text of what it allows.
+"""Value checks of config keys: each a :class:`Check` that returns the value it accepts and says what it allows.
 
-A check is ``(check, text)``: ``check(value)`` returns the value (a float field's string read as a
-float, a list copied) or raises ``ValueError``; ``text`` says what is allowed, for the error message
-("an integer in 1..1000"). Grid files, tuning searches and saved models' configs share them.
+``check.apply(key, value)`` returns the value (a float field's string read as a float, a list copied) or
+raises a :class:`~sb3_pcdqn.errors.SettingError` naming ``key``; ``check.text`` says what is allowed, for
+the message ("an integer in 1..1000"), and ``check.integer`` whether it takes integers only. Grid files,
+tuning searches and saved models' configs share them (through :data:`~.learners.ALGO_SCHEMA` and
+:data:`~.config.TRAIN_SCHEMA`).
 """
 
 from __future__ import annotations
@@ -10,13 +12,29 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
-Check = tuple[Callable[[Any], Any], str]
-"""A value check: the function, and the text of what it allows."""
+from sb3_pcdqn.errors import SettingError, short_repr
 
 # upper bounds of sizes the learners allocate when they are built (larger values are typos)
 MAX_LAYERS, MAX_WIDTH = 64, 4096  # net_arch, dueling_net_arch
+
+
+@dataclass(frozen=True)
+class Check:
+    """A value check: ``accept(value)`` returns the value or None (refused), ``text`` what it allows."""
+
+    accept: Callable[[Any], Any]
+    text: str
+    integer: bool = False
+
+    def apply(self, key: str, value: Any, section: str | None = None) -> Any:
+        """``value`` as accepted, or a ``SettingError`` for ``key`` ("KEY must be TEXT, got VALUE")."""
+        accepted = self.accept(value)
+        if accepted is None:
+            raise SettingError(f"{key} must be {self.text}, got {short_repr(value)}", keys=(key,), section=section)
+        return accepted
 
 
 def is_int(v: Any) -> bool:
@@ -41,11 +59,9 @@ def integer(low: int, high: float = math.inf, also: tuple[int, ...] = ()) -> Che
     if also:
         text += " or " + " or ".join(map(str, also))
 
-    def check(v: Any) -> Any:
-        if is_int(v) and (low <= v <= high or v in also):
-            return v
-        raise ValueError
-    return check, text
+    def accept(v: Any) -> Any:
+        return v if is_int(v) and (low <= v <= high or v in also) else None
+    return Check(accept, text, integer=True)
 
 
 def real(low: float, high: float, open_low: bool = False) -> Check:
@@ -53,25 +69,20 @@ def real(low: float, high: float, open_low: bool = False) -> Check:
     hi = "inf)" if high == math.inf else f"{high:g}]"
     text = f"a number in {lo}{low:g}, {hi}"
 
-    def check(v: Any) -> Any:
+    def accept(v: Any) -> Any:
         x = as_float(v)
-        if x is not None and math.isfinite(x) and (x > low if open_low else x >= low) and x <= high:
-            return x
-        raise ValueError
-    return check, text
+        ok = x is not None and math.isfinite(x) and (x > low if open_low else x >= low) and x <= high
+        return x if ok else None
+    return Check(accept, text)
 
 
 def boolean() -> Check:
-    def check(v: Any) -> Any:
-        if isinstance(v, bool):
-            return v
-        raise ValueError
-    return check, "true or false"
+    return Check(lambda v: v if isinstance(v, bool) else None, "true or false")
 
 
 def layers() -> Check:
-    def check(v: Any) -> Any:
+    def accept(v: Any) -> Any:
         if isinstance(v, list) and len(v) <= MAX_LAYERS and all(is_int(u) and 1 <= u <= MAX_WIDTH for u in v):
             return list(v)
-        raise ValueError
-    return check, f"a list of at most {MAX_LAYERS} layer widths, each in 1..{MAX_WIDTH}"
+        return None
+    return Check(accept, f"a list of at most {MAX_LAYERS} layer widths, each in 1..{MAX_WIDTH}")

@@ -1,26 +1,32 @@
-"""The typed experiment configs and a grid's expansion into runs.
+"""The typed experiment configs, the one run resolver, and a grid's expansion into runs.
+
+:func:`resolve_run` makes a :class:`RunConfig` from a :class:`RunSpec` (a learner and the ``env``,
+``algo`` and ``train`` keys a run sets) and checks it in full: the algo keys against the learner, the env
+knobs together as a :class:`~sb3_pcdqn.envs.config.MinefieldConfig`, the field's layout, the worlds'
+cells. Grid files, tune files and saved models' configs all resolve their runs through it.
 
 :class:`GridConfig` is a validated grid (read from a grid file by :mod:`.grid_file`, whose docstring
-documents the format); :meth:`GridConfig.runs` crosses its axes into :class:`RunConfig` s (one per
-cell x seed, with its run id), each checked in full: the env knobs together, the field's layout, the
-worlds' cells. :class:`TrainConfig` and :data:`TRAIN_SCHEMA` are a run's training settings and their
-checks; :func:`knob_of` and :func:`check_placement` are the env checks that grid files and tune files
-share.
+documents the format); :meth:`GridConfig.runs` crosses its axes into runs (one per cell x seed, with its
+run id), resolved once per grid. :class:`TrainConfig` and :data:`TRAIN_SCHEMA` are a run's training
+settings and their checks; :class:`AlgoConfig` its learner's settings.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from itertools import product
 from typing import Any
 
-from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds, short_repr
-from sb3_pcdqn.errors import ConfigError
+from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds
+from sb3_pcdqn.envs.placement import check_placement
+from sb3_pcdqn.envs.reward import with_learner_gamma
+from sb3_pcdqn.errors import ConfigError, SettingError, short_repr
 from sb3_pcdqn.experiments.checks import Check, integer
-from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS, Learner, check_algo
 from sb3_pcdqn.experiments.yaml_reader import dotted, line_of
 
 ENV_KNOBS = tuple(f.name for f in dataclasses.fields(MinefieldConfig))
@@ -55,30 +61,125 @@ class Variant:
 
 
 @dataclass(frozen=True)
+class AlgoConfig(Mapping[str, Any]):
+    """A run's algorithm settings: the ``algo`` keys it sets, checked against its learner's schema; a
+    read-only mapping of those keys, with :meth:`setting` for any key of the learner (its default where
+    the run sets none)."""
+
+    learner: str
+    settings: Mapping[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> Any:
+        return self.settings[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.settings)
+
+    def __len__(self) -> int:
+        return len(self.settings)
+
+    def setting(self, key: str) -> Any:
+        """The run's value of ``key``: its own, else the learner's default (:attr:`~.learners.Method.defaults`)."""
+        return self.settings[key] if key in self.settings else LEARNERS[self.learner].default(key)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What a run is made of before it is resolved: its learner and the ``env``, ``algo`` and ``train``
+    keys it sets, each layer of a grid (file < variant < axis) already laid over the one beneath."""
+
+    learner: str = "pcdqn"
+    env: Mapping[str, Any] = field(default_factory=dict)
+    algo: Mapping[str, Any] = field(default_factory=dict)
+    train: Mapping[str, Any] = field(default_factory=dict)
+
+    def over(self, values: Mapping[str, Any]) -> RunSpec:
+        """This spec with ``section.key`` values laid on top (a tuning trial's, a search's corner)."""
+        sections: dict[str, dict[str, Any]] = {"env": dict(self.env), "algo": dict(self.algo),
+                                               "train": dict(self.train)}
+        for name, value in values.items():
+            section, _, key = name.partition(".")
+            sections[section][key] = value
+        return RunSpec(self.learner, sections["env"], sections["algo"], sections["train"])
+
+
+@dataclass(frozen=True)
 class RunConfig:
-    """One fully resolved run (a grid cell x a seed); ``to_dict`` is what ``config.yaml`` holds."""
+    """One fully resolved run (a grid cell x a seed), made by :func:`resolve_run`; ``to_dict`` is what
+    ``config.yaml`` holds, and :meth:`from_dict` reads it back through the same resolver."""
 
     name: str
     run_id: str
     cell: dict[str, Any]
     seed: int
     learner: str
-    env: dict[str, Any]
-    algo: dict[str, Any]
+    env: MinefieldConfig
+    algo: AlgoConfig
     train: TrainConfig
+    spec: RunSpec = field(default_factory=RunSpec, compare=False, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name, "run_id": self.run_id, "cell": dict(self.cell), "seed": self.seed,
-            "learner": self.learner, "env": dict(self.env), "algo": dict(self.algo),
+            "learner": self.learner, "env": self.env.to_dict(), "algo": dict(self.algo),
             "train": dataclasses.asdict(self.train),
         }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> RunConfig:
-        return cls(name=data["name"], run_id=data["run_id"], cell=dict(data["cell"]), seed=int(data["seed"]),
-                   learner=data["learner"], env=dict(data["env"]), algo=dict(data["algo"]),
-                   train=TrainConfig(**data["train"]))
+        """A run config as ``to_dict`` wrote it, resolved (so checked) again."""
+        spec = RunSpec(data["learner"], dict(data["env"]), dict(data["algo"]), dict(data["train"]))
+        return resolve_run(spec, name=data["name"], run_id=data["run_id"], cell=dict(data["cell"]),
+                           seed=int(data["seed"]))
+
+    def over(self, values: Mapping[str, Any]) -> RunConfig:
+        """This run with ``section.key`` values laid over its spec, resolved (a tuning trial's run)."""
+        return resolve_run(self.spec.over(values), self.name, self.run_id, self.cell, self.seed)
+
+
+# --------------------------------------------------------------------------- the resolver
+def resolve_run(spec: RunSpec, name: str = "run", run_id: str = "run", cell: Mapping[str, Any] | None = None,
+                seed: int = 0) -> RunConfig:
+    """The one resolver: a run from its spec, checked in full. Grid files (each cell x seed), tune files
+    (each trial, range end and corner of a search) and saved models' configs all go through it.
+
+    In order: the learner (:data:`~.learners.LEARNERS`); every ``algo`` key against it; the env knobs,
+    with ``potential_gamma`` following the learner's gamma where the reward form says so
+    (:func:`~sb3_pcdqn.envs.reward.with_learner_gamma`), as a :class:`MinefieldConfig` and a layout that
+    fits (:func:`~sb3_pcdqn.envs.placement.check_placement`); the train keys and the worlds' cells. A
+    failure is a :class:`~sb3_pcdqn.errors.SettingError` whose ``section`` and ``keys`` say what is at fault.
+    """
+    if not isinstance(spec.learner, str) or spec.learner not in LEARNERS:
+        raise SettingError(f"learner must be one of {', '.join(LEARNERS)}, got {short_repr(spec.learner)}",
+                           keys=("learner",))
+    learner = LEARNERS[spec.learner]
+    algo = {key: check_algo(key, value, spec.learner) for key, value in spec.algo.items()}
+    gamma = algo["gamma"] if "gamma" in algo else learner.defaults.get("gamma")
+    env = dict(spec.env) if gamma is None else with_learner_gamma(spec.env, gamma)
+    try:
+        task = MinefieldConfig.from_kwargs(**env)
+        check_placement(task)
+    except SettingError as err:
+        err.section = "env"
+        raise
+    train = {key: check_train(key, value) for key, value in spec.train.items()}
+    try:
+        check_n_worlds(train.get("n_worlds", TrainConfig.n_worlds), task)
+    except SettingError as err:
+        err.section = "train"
+        raise
+    if isinstance(learner, Learner) and "net_arch" in learner.network:
+        algo.setdefault("net_arch", learner.network_kwargs({})["net_arch"])
+    return RunConfig(name, run_id, dict(cell or {}), int(seed), spec.learner, task, AlgoConfig(spec.learner, algo),
+                     TrainConfig(**train), spec)
+
+
+def check_train(key: Any, value: Any) -> Any:
+    """``value`` of ``train`` key ``key`` through its check (:data:`TRAIN_SCHEMA`), or a ``SettingError``."""
+    if not isinstance(key, str) or key not in TRAIN_SCHEMA:
+        raise SettingError(f"unknown train key {short_repr(key)}", keys=(str(key),), section="train",
+                           reason=f"unknown train key; known: {', '.join(TRAIN_SCHEMA)}")
+    return TRAIN_SCHEMA[key].apply(key, value, section="train")
 
 
 @dataclass(frozen=True)
@@ -104,7 +205,12 @@ class GridConfig:
         }
 
     def runs(self) -> list[RunConfig]:
-        """Every cell x seed, in axis order (the first axis varies slowest); validated in full."""
+        """Every cell x seed, in axis order (the first axis varies slowest); each resolved and checked once
+        (the first call resolves them; later calls return the same runs)."""
+        return list(self._runs)
+
+    @cached_property
+    def _runs(self) -> tuple[RunConfig, ...]:
         axes = dict(self.axes)
         if "variant" not in axes:
             axes = {"variant": list(self.variants), **axes}
@@ -125,12 +231,14 @@ class GridConfig:
                                       "values", ("grid",))
                 seen[run.run_id] = cell
                 out.append(run)
-        return out
+        return tuple(out)
 
-    def _resolve(self, cell: dict[str, Any], seed: int) -> RunConfig:
+    def spec(self, cell: Mapping[str, Any]) -> RunSpec:
+        """The spec of ``cell``'s runs: the file's sections, under the variant's, under the cell's axes.
+        Top-level ``algo`` keys its learner does not take are left out; an axis's are an error."""
         variant = self.variants[cell["variant"]]
         env = {**self.env, **variant.env}
-        algo = {k: v for k, v in self.algo.items() if variant.learner in ALGO_SCHEMA[k][1]}
+        algo = {k: v for k, v in self.algo.items() if variant.learner in ALGO_SCHEMA[k].learners}
         algo.update(variant.algo)
         train = dict(self.train)
         for axis, value in cell.items():
@@ -138,75 +246,38 @@ class GridConfig:
             if section == "env":
                 env[key] = value
             elif section == "algo":
-                if variant.learner not in ALGO_SCHEMA[key][1]:
+                if variant.learner not in ALGO_SCHEMA[key].learners:
                     raise self._error(f"{key} does not apply to learner {variant.learner!r} "
                                       f"(variant {short_repr(cell['variant'])})", ("grid", axis))
                 algo[key] = value
             elif section == "train":
                 train[key] = value
-        if env.get("reward") == "shaped" and "potential_gamma" not in env:  # shaping keeps the optimum at gamma
-            env["potential_gamma"] = algo.get("gamma", _pcdqn_gamma())
-        try:
-            checked = MinefieldConfig.from_kwargs(**env)
-            check_placement(checked)
-            env = checked.to_dict()
-        except ValueError as err:
-            knob = knob_of(err)
-            path = self._origin(cell, knob)
-            raise self._error(f"run {_run_id(cell, seed)}: {err}", path) from None
-        try:
-            check_n_worlds(train.get("n_worlds", TrainConfig.n_worlds), checked)
-        except ValueError as err:
-            path = ("grid", "train.n_worlds") if "train.n_worlds" in cell else ("train", "n_worlds")
-            raise self._error(f"run {_run_id(cell, seed)}: {err}", path) from None
-        run_id = _run_id(cell, seed)
-        network = LEARNERS[variant.learner].network_kwargs({})
-        if "net_arch" in network:
-            algo.setdefault("net_arch", network["net_arch"])
-        return RunConfig(self.name, run_id, dict(cell), int(seed), variant.learner, env, algo, TrainConfig(**train))
+        return RunSpec(variant.learner, env, algo, train)
 
-    def _origin(self, cell: dict[str, Any], knob: str | None) -> tuple[Any, ...]:
-        """The config path that set env knob ``knob`` for this cell (for the error's line)."""
-        if knob is None:
-            return ("env",)
-        if f"env.{knob}" in cell:
-            return ("grid", f"env.{knob}")
-        if knob in self.variants[cell["variant"]].env:
-            return ("variants", cell["variant"], "env", knob)
-        if knob in self.env:
-            return ("env", knob)
-        env_axes = [axis for axis in cell if axis.startswith("env.")]  # the run's own change is the likely cause
-        return ("grid", env_axes[0]) if env_axes else ("env",)
+    def _resolve(self, cell: dict[str, Any], seed: int) -> RunConfig:
+        run_id = _run_id(cell, seed)
+        try:
+            return resolve_run(self.spec(cell), self.name, run_id, cell, seed)
+        except SettingError as err:
+            raise self._error(f"run {run_id}: {err}", self._origin(cell, err)) from None
+
+    def _origin(self, cell: dict[str, Any], err: SettingError) -> tuple[Any, ...]:
+        """The config path that set the setting ``err`` blames first for this cell (for the error's line)."""
+        section = err.section or "env"
+        key = err.key
+        if key is None:
+            return (section,)
+        if f"{section}.{key}" in cell:
+            return ("grid", f"{section}.{key}")
+        if section in ("env", "algo") and key in getattr(self.variants[cell["variant"]], section):
+            return ("variants", cell["variant"], section, key)
+        if key in getattr(self, section):
+            return (section, key)
+        own_axes = [axis for axis in cell if axis.startswith(f"{section}.")]  # the run's own change is the likely cause
+        return ("grid", own_axes[0]) if own_axes else (section,)
 
     def _error(self, message: str, path: tuple[Any, ...]) -> ConfigError:
         return ConfigError(message, self.source, dotted(path), line_of(self.lines, path))
-
-
-def _pcdqn_gamma() -> float:
-    """PCDQN's default gamma, which every learner of the registry takes unless its ``algo`` sets one."""
-    import inspect
-
-    from sb3_pcdqn.dqn.pcdqn import PCDQN
-
-    return float(inspect.signature(PCDQN.__init__).parameters["gamma"].default)
-
-
-def knob_of(err: Exception) -> str | None:
-    """The knob a MinefieldConfig / MinefieldCore error is about (its messages start with it)."""
-    match = re.match(r"(\w+)", str(err))
-    return match.group(1) if match and match.group(1) in ENV_KNOBS else None
-
-
-_FEASIBLE: set[MinefieldConfig] = set()
-
-
-def check_placement(config: MinefieldConfig) -> None:
-    """Raise the core's ValueError for a field too crowded to lay out (checked once per config)."""
-    if config not in _FEASIBLE:
-        from sb3_pcdqn.envs.core import MinefieldCore
-
-        MinefieldCore(config, 1, seed=0)
-        _FEASIBLE.add(config)
 
 
 def _run_id(cell: Mapping[str, Any], seed: int) -> str:

@@ -74,9 +74,9 @@ from sb3_pcdqn.envs.render import GIF_MAX_FRAMES, trials_gif
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import ConfigError
 from sb3_pcdqn.experiments.files import write_atomic
-from sb3_pcdqn.experiments.learners import LEARNERS
+from sb3_pcdqn.experiments.learners import LEARNERS, Learner
 from sb3_pcdqn.experiments.limits import MAX_AGENT_STEPS
-from sb3_pcdqn.experiments.network_size import network_cost, quantiles
+from sb3_pcdqn.experiments.network_size import network_cost
 from sb3_pcdqn.experiments.run_folder import trials_csv
 from sb3_pcdqn.experiments.saved_model import POLICY_MEMBER, SavedModel, read_config, read_model
 from sb3_pcdqn.experiments.yaml_reader import flat, show
@@ -140,8 +140,9 @@ def _family(state: Mapping[str, th.Tensor]) -> tuple[str | None, str] | None:
 
     The learners' own (:attr:`~sb3_pcdqn.experiments.learners.Learner.weights`), in registry order, then
     networks of other kinds."""
-    families: list[tuple[str, str | None, str]] = [(learner.weights, name, learner.description)
-                                                   for name, learner in LEARNERS.items()]
+    families: list[tuple[str, str | None, str]] = [
+        (learner.weights, name, learner.description) for name, learner in LEARNERS.items()
+        if isinstance(learner, Learner)]
     families += [(pattern, None, family) for pattern, family in _OTHER_FAMILIES]
     for pattern, learner, family in families:
         if all(re.match(pattern, k) for k in state):
@@ -152,22 +153,22 @@ def _family(state: Mapping[str, th.Tensor]) -> tuple[str | None, str] | None:
 def _check_capacity(saved: SavedModel, zip_path: Path) -> None:
     """Refuse, before building it, a configured network larger than the saved weights could fill.
 
-    The count is a lower bound of the network's weights (the layer chain from the observation to the
-    outputs); the saved numbers are counted by storage, so views cannot inflate them.
+    The count is a lower bound of the network's weights (the weight matrices of the learner's layer chains,
+    :attr:`~.learners.Learner.chains`, of the online network alone); the saved numbers are counted by
+    storage, so views cannot inflate them.
     """
-    task, kwargs = saved.task, saved.network
-    widths = [task.obs_dim, *kwargs["net_arch"]]
-    if kwargs.get("dueling"):
-        widths += kwargs["dueling_net_arch"]
-    widths.append(task.n_actions * quantiles(kwargs))
-    needed = sum(a * b for a, b in zip(widths, widths[1:]))
+    learner = LEARNERS[saved.config["learner"]]
+    assert isinstance(learner, Learner)  # read_model refuses the others
+    chains = learner.chains(saved.task, saved.network)
+    needed, _ = network_cost(learner, saved.task, saved.network)
+    layers = sum(len(chain) - 1 for chain in chains)
     storages = {}
     for v in saved.state.values():
         storage = v.untyped_storage()
         storages[(storage.data_ptr(), storage.nbytes())] = storage.nbytes() // max(1, v.element_size())
     held, matrices = sum(storages.values()), sum(v.ndim == 2 for v in saved.state.values())
-    if needed > held or len(widths) - 1 > matrices:
-        raise _misfit(saved, zip_path, f"it has at least {needed} weights in {len(widths) - 1} layers, "
+    if needed > held or layers > matrices:
+        raise _misfit(saved, zip_path, f"it has at least {needed} weights in {layers} layers, "
                                        f"{POLICY_MEMBER!r} holds {held} numbers in {matrices} matrices")
 
 
@@ -222,10 +223,12 @@ def _check_n_worlds(n_worlds: Any, saved: SavedModel) -> int:
             f"{slots} agents ({n_worlds} worlds of {task.n_agents}) each sensing {sensed} cells a step (8 sonar rays"
             f"{disc} of sense_range {task.sense_range}) make {slots * sensed} cells a step, more than an evaluation "
             f"senses ({MAX_STEP_SENSE}); pass fewer worlds (n_worlds), or is the config damaged?", saved.source, "env")
-    macs, widest = network_cost(task, saved.network)
+    learner = LEARNERS[saved.config["learner"]]
+    assert isinstance(learner, Learner)  # read_model refuses the others
+    macs, widest = network_cost(learner, task, saved.network)
     if slots * macs > MAX_STEP_MACS or slots * widest > MAX_STEP_UNITS:
         sizes = {k: v for k, v in saved.network.items() if k in ("net_arch", "dueling_net_arch", "n_quantiles")}
-        if quantiles(saved.network) == 1:
+        if not saved.network.get("distributional", True):  # pcdqn's quantiles count only when distributional
             sizes.pop("n_quantiles", None)
         raise ConfigError(
             f"one step of {slots} agents ({n_worlds} worlds of {task.n_agents}) through the {saved.config['learner']} "
@@ -263,6 +266,7 @@ def _check_budget(trials: Any, n_worlds: int, saved: SavedModel, gif: bool, budg
 def _policy(saved: SavedModel, env: Any, trust: bool, zip_path: Path) -> BasePolicy:
     """The checked weights in the network the config describes; or, with ``trust``, the learner's own load."""
     learner = LEARNERS[saved.config["learner"]]
+    assert isinstance(learner, Learner)  # read_model refuses the others
     _check_env(saved.task, env, zip_path)
     _check_input_size(saved.state, saved.task, zip_path)
     _check_capacity(saved, zip_path)

@@ -46,7 +46,7 @@ import yaml
 from sb3_pcdqn.errors import ConfigError, SurplusTrial
 from sb3_pcdqn.experiments.config import GridConfig, RunConfig
 from sb3_pcdqn.experiments.files import is_output_error, remove_temporaries, write_atomic
-from sb3_pcdqn.experiments.run_folder import is_finished
+from sb3_pcdqn.experiments.run_folder import CONFIG_FILE, is_finished
 from sb3_pcdqn.experiments.runner import pack_units, run_one, run_pack
 from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
 from sb3_pcdqn.lifeline import spawning_workers
@@ -293,7 +293,7 @@ def check_finished_run(run: RunConfig, run_dir: Path) -> None:
 
     A grid file edited after a grid ran must not silently reuse the old runs under the same ids.
     """
-    path = run_dir / "config.yaml"
+    path = run_dir / CONFIG_FILE
     try:
         saved = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:

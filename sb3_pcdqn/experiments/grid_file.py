@@ -49,11 +49,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from sb3_pcdqn.envs.config import MinefieldConfig, short_repr
-from sb3_pcdqn.errors import ConfigError
+from sb3_pcdqn.envs.config import check_knob
+from sb3_pcdqn.errors import ConfigError, SettingError, short_repr
 from sb3_pcdqn.experiments.checks import is_int
-from sb3_pcdqn.experiments.config import ENV_KNOBS, MAX_SEED, TRAIN_SCHEMA, GridConfig, Variant, knob_of
-from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.experiments.config import ENV_KNOBS, MAX_SEED, GridConfig, Variant, check_train
+from sb3_pcdqn.experiments.learners import LEARNERS, check_algo
 from sb3_pcdqn.experiments.limits import MAX_RUNS
 from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
 
@@ -63,8 +63,6 @@ VARIANT_KEYS = ("learner", "extends", "env", "algo")
 MAX_NAME = 64  # characters of a grid or variant name
 SHOWN_RUNS = 10**15  # run counts above this are written as "more than 10**15" (see runs_text)
 _NAME = re.compile(r"[A-Za-z0-9._-]+")
-_RELATIONAL = ("n_targets", "min_start_distance", "eps_0", "eps_max", "lambda_")
-_FOLLOWS_REWARD = ("lambda_",)  # knobs whose range depends on the reward form, which another section may set
 
 
 def load_grid(path: str | Path, overrides: tuple[str | Path, ...] = (), max_runs: int = MAX_RUNS) -> GridConfig:
@@ -208,18 +206,11 @@ def _mapping(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]
 
 
 def _env_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> dict[str, Any]:
+    """A section's env knobs, each checked on its own (its type and range); the limits between knobs are
+    the run's (:func:`~.config.resolve_run`), since another section may set the other knob."""
     env = _mapping(value, fail, path)
     for key, v in env.items():
         _check_env_value(key, v, fail, (*path, key))
-    try:
-        MinefieldConfig.from_kwargs(**env)
-    except ValueError as err:
-        knob = knob_of(err)
-        if knob in _FOLLOWS_REWARD and "reward" not in env:  # another section may set the reward: the run decides
-            return dict(env)
-        raise fail(str(err), *path, *((knob,) if knob in env else ())) from None
-    except TypeError as err:  # pragma: no cover - keys are checked above
-        raise fail(str(err), *path) from None
     return dict(env)
 
 
@@ -227,11 +218,9 @@ def _check_env_value(key: Any, value: Any, fail: Callable[..., ConfigError], pat
     if key not in ENV_KNOBS:
         raise fail(f"unknown env knob; known: {', '.join(ENV_KNOBS)}", *path)
     try:
-        MinefieldConfig.from_kwargs(**{key: value})
-    except ValueError as err:
-        # a type or range error of this knob alone; limits that depend on other knobs wait for the run
-        if knob_of(err) == key and "must be" in str(err) and key not in _RELATIONAL:
-            raise fail(str(err), *path) from None
+        check_knob(key, value)
+    except SettingError as err:
+        raise fail(str(err), *path) from None
 
 
 def _algo_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...],
@@ -245,17 +234,12 @@ def _algo_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any,
 
 def check_algo_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...],
                      learner: str | None) -> Any:
-    """``value`` of ``algo`` key ``key`` through its check (:data:`~.learners.ALGO_SCHEMA`); with a
+    """``value`` of ``algo`` key ``key`` through its check (:func:`~.learners.check_algo`); with a
     ``learner``, the key must be one of its. ``fail(message, *path)`` makes the error."""
-    if key not in ALGO_SCHEMA:
-        raise fail(f"unknown algo key; known: {', '.join(ALGO_SCHEMA)}", *path)
-    (check, text), learners = ALGO_SCHEMA[key]
-    if learner is not None and learner not in learners:
-        raise fail(f"does not apply to learner {learner!r} (it applies to {', '.join(learners)})", *path)
     try:
-        return check(value)
-    except ValueError:
-        raise fail(f"must be {text}, got {short_repr(value)}", *path) from None
+        return check_algo(key, value, learner)
+    except SettingError as err:
+        raise fail(err.reason, *path) from None
 
 
 def _train_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> dict[str, Any]:
@@ -266,14 +250,11 @@ def _train_section(value: Any, fail: Callable[..., ConfigError], path: tuple[Any
 
 
 def check_train_value(key: Any, value: Any, fail: Callable[..., ConfigError], path: tuple[Any, ...]) -> Any:
-    """``value`` of ``train`` key ``key`` through its check (:data:`~.config.TRAIN_SCHEMA`)."""
-    if key not in TRAIN_SCHEMA:
-        raise fail(f"unknown train key; known: {', '.join(TRAIN_SCHEMA)}", *path)
-    check, text = TRAIN_SCHEMA[key]
+    """``value`` of ``train`` key ``key`` through its check (:func:`~.config.check_train`)."""
     try:
-        return check(value)
-    except ValueError:
-        raise fail(f"must be {text}, got {short_repr(value)}", *path) from None
+        return check_train(key, value)
+    except SettingError as err:
+        raise fail(err.reason, *path) from None
 
 
 def _variants_section(value: Any, fail: Callable[..., ConfigError]) -> dict[str, Variant]:

@@ -15,7 +15,6 @@ by cell, and its runs, one per seed, are the samples of every statistic over see
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from sb3_pcdqn.experiments.run_folder import DONE, TRIAL_COLUMNS
+from sb3_pcdqn.experiments.run_folder import Run, done_folders, read_run
 
 __all__ = [
     "RATES",
@@ -62,27 +61,6 @@ _RESERVED = {"run_id", "seed", *INTERVAL_COLUMNS, *SUMMARY_COLUMNS}
 # --- 1. Runs ---------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Run:
-    """One finished run of a grid.
-
-    Attributes:
-        run_id: the run's folder name under ``DIR/runs``.
-        cell: grid axis -> value, seed excluded, in the order of the run's config (e.g. ``{"variant": "pcdqn"}``).
-        seed: the run's seed.
-        interval: trials per reporting interval (``train.interval`` of the config).
-        n_agents: agents per trial (``env.n_agents``); a trial's four outcome counts sum to it.
-        trials: ``trials.csv``, columns :data:`TRIAL_COLUMNS`, one row per trial in order.
-    """
-
-    run_id: str
-    cell: dict[str, Any]
-    seed: int
-    interval: int
-    n_agents: int
-    trials: pd.DataFrame
-
-
 def load_runs(out_dir: str | Path) -> list[Run]:
     """The finished runs (those with a ``DONE`` marker) of the grid folder ``out_dir``.
 
@@ -91,9 +69,7 @@ def load_runs(out_dir: str | Path) -> list[Run]:
     other values sort by value, after those. Every run must have the same cell axes; a malformed
     config or trials.csv raises ``ValueError`` naming the run.
     """
-    runs_dir = Path(out_dir) / "runs"
-    folders = sorted(p for p in runs_dir.iterdir() if (p / DONE).is_file()) if runs_dir.is_dir() else []
-    runs = [_load_run(folder) for folder in folders]
+    runs = [_load_run(folder) for folder in done_folders(out_dir)]
     axes = _common_axes(runs)
     listed = _grid_order(Path(out_dir))
 
@@ -120,30 +96,11 @@ def _grid_order(out_dir: Path) -> dict[str, list[Any]]:
 
 
 def _load_run(folder: Path) -> Run:
-    config = yaml.safe_load((folder / "config.yaml").read_text())
-    try:
-        cell = dict(config["cell"] or {})
-        seed, interval = int(config["seed"]), int(config["train"]["interval"])
-        n_agents = int(config["env"]["n_agents"])
-    except (KeyError, TypeError, ValueError) as error:
-        raise ValueError(f"{folder}: config.yaml lacks or mistypes {error}") from None
-    for axis, value in cell.items():
+    run = read_run(folder)
+    for axis in run.cell:
         if axis in _RESERVED:
             raise ValueError(f"{folder}: cell axis {axis!r} clashes with a report column")
-        if value is not None and not isinstance(value, (str, int, float, bool)):
-            raise ValueError(f"{folder}: cell axis {axis!r} has a non-scalar value {value!r}")
-    if interval < 1 or n_agents < 1:
-        raise ValueError(f"{folder}: train.interval and env.n_agents must be >= 1, got {interval}, {n_agents}")
-
-    trials = pd.read_csv(folder / "trials.csv")
-    if tuple(trials.columns) != TRIAL_COLUMNS:
-        raise ValueError(f"{folder}: trials.csv header is {list(trials.columns)}, expected {list(TRIAL_COLUMNS)}")
-    if not np.array_equal(trials["trial"].to_numpy(), np.arange(len(trials))):
-        raise ValueError(f"{folder}: trials.csv rows are not trials 0, 1, 2, ... in order")
-    agents = trials[["arrived", "hit_mine", "collision", "timeout"]].sum(axis=1).to_numpy()
-    if not np.all(agents == n_agents):
-        raise ValueError(f"{folder}: a trial's outcome counts do not sum to env.n_agents = {n_agents}")
-    return Run(run_id=folder.name, cell=cell, seed=seed, interval=interval, n_agents=n_agents, trials=trials)
+    return run
 
 
 def _common_axes(runs: Sequence[Run]) -> list[str]:

@@ -1,35 +1,35 @@
-"""The learner registry: what a learner is, in one place.
+"""The learner registry: what a grid's ``learner:`` can name, in one place.
 
-A grid's ``learner:`` names an entry of :data:`LEARNERS`. The entry answers everything the package
-asks of a learner:
+A grid's ``learner:`` names an entry of :data:`LEARNERS`, of one of two kinds:
 
-- config validation (grid files in :mod:`.grid_file` and :mod:`.config`, tune files in :mod:`.tune_config`,
-  a saved model's config in :mod:`.saved_model`): the
-  ``algo`` keys it accepts, each with its check (:data:`ALGO_SCHEMA` is the view by key);
-- the runner and the benchmarks: :meth:`Learner.build`, the algorithm on a VecEnv;
-- ``evaluate``: :meth:`Learner.build_policy` (the network alone, from the config, no optimizer),
-  :meth:`Learner.network_kwargs` (its network's keys with their defaults), :meth:`Learner.algorithm_class`
-  (``--trust`` loads through its ``load``), and :attr:`Learner.weights` (a pattern every tensor name of
-  its saved ``policy.pth`` matches, to tell the user which learner a zip's weights belong to).
+- a :class:`Learner` trains a network. Its entry answers everything the package asks of it: the
+  ``algo`` keys it accepts, each with its check and its default (:data:`ALGO_SCHEMA` is the view by
+  key; :func:`check_algo` checks one value); :meth:`Learner.build`, the algorithm on a VecEnv;
+  whether and how its seeds train together (:attr:`Learner.pack`, :meth:`Learner.pack_key`);
+  its network (:meth:`Learner.network_kwargs`, :attr:`Learner.chains`: the layer widths, from which
+  :mod:`.network_size` counts a saved file's numbers and a forward pass's cost; :meth:`Learner.build_policy`,
+  the network alone for ``evaluate``); :meth:`Learner.algorithm_class` (``--trust`` loads through its
+  ``load``) and :attr:`Learner.weights` (a pattern every tensor name of its saved ``policy.pth``
+  matches, to tell the user which learner a zip's weights belong to);
+- a :class:`Scripted` baseline acts by a fixed rule (the ``planner`` ceiling): it takes no ``algo``
+  keys of a network, learns nothing, saves no parameters and never packs; ``evaluate`` refuses it.
 
-Adding a learner is adding one :class:`Learner` to :data:`LEARNERS` (or, from a plugin, one call of
-:func:`register`). Classes are named as
-``"module:attribute"`` and imported on first use, so that validating a config never imports a
-baseline's library (sb3-contrib).
+Adding one is adding an entry to :data:`LEARNERS` (or, from a plugin, one call of :func:`register`).
+Classes are named as ``"module:attribute"`` and imported on first use, so that validating a config
+never imports a baseline's library (sb3-contrib).
 
 The baselines (``sb3_dqn``, ``qrdqn``) take PCDQN's default for every hyperparameter they share with it
-(``pcdqn_defaults``), so that a comparison changes the algorithm only, and the same ``net_arch``.
+(:data:`PCDQN_DEFAULTS`), so that a comparison changes the algorithm only, and the same ``net_arch``.
 """
 
 from __future__ import annotations
 
 import importlib
-import inspect
+import json
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from functools import cache
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple
 
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -37,6 +37,8 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_pcdqn.dqn.policies import DEFAULT_NET_ARCH
+from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.errors import SettingError, short_repr
 from sb3_pcdqn.experiments.checks import Check, boolean, integer, layers, real
 
 #: the keyword arguments of SB3's ``DQN`` that every learner here takes (checks of a grid file's values)
@@ -59,63 +61,108 @@ DQN_KEYS: dict[str, Check] = {
 N_STEPS: dict[str, Check] = {"n_steps": integer(1, 1000)}
 N_QUANTILES: dict[str, Check] = {"n_quantiles": integer(1, 1000)}
 
-# keys the builder sets itself: a grid file cannot set them, and PCDQN's defaults for them are not shared
-_BUILDER_KEYS = ("self", "policy", "env", "seed", "policy_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
-                 "verbose", "device", "tensorboard_log", "_init_setup_model")
+PCDQN_DEFAULTS: dict[str, Any] = {
+    "learning_rate": 0.00185, "buffer_size": 100_000, "learning_starts": 1000, "batch_size": 64, "tau": 1.0,
+    "gamma": 0.99, "train_freq": 1, "gradient_steps": 1, "n_steps": 1, "target_update_interval": 2000,
+    "exploration_fraction": 0.3, "exploration_initial_eps": 1.0, "exploration_final_eps": 0.02,
+    "max_grad_norm": 10.0, "net_arch": list(DEFAULT_NET_ARCH), "dueling": True, "double_q": True,
+    "prioritized": True, "alpha": 0.6, "beta_0": 0.4, "prio_eps": 1e-6, "dueling_net_arch": [],
+    "distributional": False, "n_quantiles": 50,
+}
+"""PCDQN's default of every ``algo`` key (the defaults of ``PCDQN.__init__`` and of its policy's
+``net_arch``; a test holds them equal); the baselines take the ones they share."""
 
 
-@dataclass(frozen=True)
-class Learner:
-    """One learner: how to build, validate, evaluate and recognise it.
+# ---------------------------------------------------------------------------- the two kinds
+@dataclass(frozen=True, kw_only=True)
+class Method:
+    """What a grid's ``learner:`` names: an algorithm a grid builds and runs on a VecEnv.
 
     :param name: its name in grid files (``learner: NAME``).
-    :param algorithm: ``"module:Class"`` of the SB3 algorithm trained (it must take ``learn(total_trials=N)``).
-    :param policy: ``"module:Class"`` of its policy, built alone by ``evaluate``.
+    :param algorithm: ``"module:Class"`` of the SB3-style algorithm (it must take ``learn(total_trials=N)``).
     :param keys: the ``algo`` keys a grid file may set for it, each with its check.
-    :param network: the policy's network keys with their defaults (what ``evaluate`` builds from a config).
-    :param policy_keys: the network keys passed to the algorithm in ``policy_kwargs`` (always, with their
-        defaults); the others go to the algorithm's own constructor.
-    :param weights: a regular expression every tensor name of its saved ``policy.pth`` matches.
-    :param description: what its saved network is, in a sentence ("a pcdqn network").
-    :param pcdqn_defaults: take PCDQN's default for every hyperparameter the algorithm shares with it.
-    :param packs: the seeds of one config can train together in one process
-        (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`; :func:`~sb3_pcdqn.experiments.runner.run_pack`).
-    :param has_network: it saves a network that ``evaluate`` can load (False for the planner baseline,
-        which learns nothing and saves no parameters).
+    :param defaults: the value each of ``keys`` takes when a config does not set it.
+    :param description: what it is, in a few words ("a pcdqn network").
     """
 
     name: str
     algorithm: str
-    policy: str
-    keys: Mapping[str, Check]
-    network: Mapping[str, Any]
-    policy_keys: tuple[str, ...]
-    weights: str
-    description: str
-    pcdqn_defaults: bool = False
-    packs: bool = False
-    has_network: bool = True
+    keys: Mapping[str, Check] = field(default_factory=dict)
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    description: str = ""
+    has_network: ClassVar[bool] = False
 
     def algorithm_class(self) -> type[BaseAlgorithm]:
         """The algorithm class (imported on first use)."""
         return _resolve(self.algorithm)
 
-    def policy_class(self) -> type[BasePolicy]:
-        """The policy class (imported on first use); a learner without a network has none."""
-        if not self.has_network:
-            raise ValueError(f"learner {self.name!r} has no network: it is a baseline that learns nothing")
-        return _resolve(self.policy)
+    def default(self, key: str) -> Any:
+        """The value ``algo`` key ``key`` takes when a config does not set it (a ``KeyError`` if it has none)."""
+        return _copy(self.defaults[key])
 
     def build(self, algo: Mapping[str, Any], env: VecEnv, seed: int, device: str = "auto",
               tensorboard_log: str | None = None) -> BaseAlgorithm:
         """The algorithm with the run's ``algo`` keys on ``env``, seeded ``seed``, on ``device``."""
-        kwargs = dict(algo)
-        kwargs.update(device=device, tensorboard_log=tensorboard_log)
+        return self.algorithm_class()("MlpPolicy", env, seed=seed, policy_kwargs={}, device=device,
+                                      tensorboard_log=tensorboard_log, **dict(algo))
+
+    def pack_key(self, run: Mapping[str, Any]) -> Any:
+        """Runs with the same key train together in one process; None: the run trains alone. ``run`` is
+        the run's config as ``RunConfig.to_dict`` gives it."""
+        return None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Learner(Method):
+    """A learner that trains a network.
+
+    :param policy: ``"module:Class"`` of its policy, built alone by ``evaluate``.
+    :param network: the policy's network keys with their defaults (what ``evaluate`` builds from a config).
+    :param policy_keys: the network keys passed to the algorithm in ``policy_kwargs`` (always, with their
+        defaults); the others go to the algorithm's own constructor.
+    :param chains: the online network the network kwargs describe, as chains of layer widths from the
+        observation to the outputs (``chains(task, network_kwargs)``; :mod:`.network_size` counts on them).
+    :param weights: a regular expression every tensor name of its saved ``policy.pth`` matches.
+    :param pack: ``"module:Class"`` of the algorithm that trains several seeds of one config together in one
+        process, bit for bit as each trains alone (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`; built by
+        :func:`~sb3_pcdqn.experiments.runner.build_pack`), or None: its runs train one by one.
+    """
+
+    policy: str
+    network: Mapping[str, Any]
+    policy_keys: tuple[str, ...]
+    chains: Callable[[MinefieldConfig, Mapping[str, Any]], list[list[int]]]
+    weights: str
+    pack: str | None = None
+    has_network: ClassVar[bool] = True
+
+    def policy_class(self) -> type[BasePolicy]:
+        """The policy class (imported on first use)."""
+        return _resolve(self.policy)
+
+    def pack_class(self) -> type:
+        """The class that trains a pack of its seeds (:attr:`pack`; imported on first use)."""
+        if self.pack is None:
+            raise ValueError(f"learner {self.name!r} does not pack: its seeds train one by one")
+        return _resolve(self.pack)
+
+    def build(self, algo: Mapping[str, Any], env: VecEnv, seed: int, device: str = "auto",
+              tensorboard_log: str | None = None) -> BaseAlgorithm:
+        """The algorithm with the run's ``algo`` keys (the registry's defaults for the rest) on ``env``,
+        seeded ``seed``, on ``device``."""
+        kwargs = {key: _copy(value) for key, value in self.defaults.items() if key not in self.policy_keys}
+        kwargs.update(algo)
         policy_kwargs = {key: _copy(kwargs.pop(key, self.network[key])) for key in self.policy_keys}
-        cls = self.algorithm_class()
-        if self.pcdqn_defaults:
-            kwargs = {**_shared_pcdqn_defaults(cls), **kwargs}
-        return cls("MlpPolicy", env, seed=seed, policy_kwargs=policy_kwargs, **kwargs)
+        return self.algorithm_class()("MlpPolicy", env, seed=seed, policy_kwargs=policy_kwargs, device=device,
+                                      tensorboard_log=tensorboard_log, **kwargs)
+
+    def pack_key(self, run: Mapping[str, Any]) -> Any:
+        """Runs with the same key train together (:attr:`pack`): the run's config (``RunConfig.to_dict``)
+        without its seed and id; None for a learner that does not pack."""
+        if self.pack is None:
+            return None
+        data = {k: v for k, v in run.items() if k not in ("seed", "run_id")}
+        return self.name, json.dumps(data, sort_keys=True, default=str)
 
     def network_kwargs(self, values: Mapping[str, Any]) -> dict[str, Any]:
         """The policy's network kwargs: the network keys of ``values`` (checked), defaults for the rest."""
@@ -128,72 +175,136 @@ class Learner:
         return self.policy_class()(observation_space, action_space, lr_schedule=lr_schedule, **network)
 
 
-LEARNERS: dict[str, Learner] = {
-    learner.name: learner
-    for learner in (
+@dataclass(frozen=True, kw_only=True)
+class Scripted(Method):
+    """A baseline that acts by a fixed rule from the same observation or the full state (the planner
+    ceiling): no network to evaluate, nothing learnt, no parameters saved, never packed."""
+
+
+# ---------------------------------------------------------------------------- the networks' shapes
+def _quantiles(kwargs: Mapping[str, Any]) -> int:
+    return int(kwargs["n_quantiles"]) if kwargs.get("distributional") else 1
+
+
+def dueling_chains(task: MinefieldConfig, kwargs: Mapping[str, Any]) -> list[list[int]]:
+    """PCDQN's network: the trunk, then the Q head, the fused dueling head (advantages and value in one
+    layer) or the two dueling streams; ``n_quantiles`` outputs per action when ``distributional``."""
+    trunk = [task.obs_dim, *kwargs["net_arch"]]
+    n = _quantiles(kwargs)
+    out = task.n_actions * n
+    if kwargs.get("dueling") and kwargs.get("dueling_net_arch"):
+        return [trunk, [trunk[-1], *kwargs["dueling_net_arch"], out], [trunk[-1], *kwargs["dueling_net_arch"], n]]
+    if kwargs.get("dueling"):
+        return [trunk, [trunk[-1], out + n]]
+    return [trunk, [trunk[-1], out]]
+
+
+def q_chains(task: MinefieldConfig, kwargs: Mapping[str, Any]) -> list[list[int]]:
+    """SB3's DQN network: the trunk and one Q-value per action."""
+    return [[task.obs_dim, *kwargs["net_arch"], task.n_actions]]
+
+
+def quantile_chains(task: MinefieldConfig, kwargs: Mapping[str, Any]) -> list[list[int]]:
+    """QR-DQN's network: the trunk and ``n_quantiles`` outputs per action."""
+    return [[task.obs_dim, *kwargs["net_arch"], task.n_actions * int(kwargs["n_quantiles"])]]
+
+
+def _shared(keys: Mapping[str, Check]) -> dict[str, Any]:
+    return {key: PCDQN_DEFAULTS[key] for key in keys}
+
+
+_PCDQN_KEYS: dict[str, Check] = {
+    **DQN_KEYS, **N_STEPS, "dueling": boolean(), "double_q": boolean(), "prioritized": boolean(),
+    "alpha": real(0.0, math.inf), "beta_0": real(0.0, 1.0), "prio_eps": real(0.0, math.inf, open_low=True),
+    "dueling_net_arch": layers(), "distributional": boolean(), **N_QUANTILES,
+}
+_SB3_DQN_KEYS: dict[str, Check] = {**DQN_KEYS, **N_STEPS}
+_QRDQN_KEYS: dict[str, Check] = {**DQN_KEYS, **N_QUANTILES}
+
+LEARNERS: dict[str, Method] = {
+    entry.name: entry
+    for entry in (
         Learner(
             name="pcdqn",
             algorithm="sb3_pcdqn.dqn.pcdqn:PCDQN",
             policy="sb3_pcdqn.dqn.policies:DuelingDQNPolicy",
-            keys={**DQN_KEYS, **N_STEPS, "dueling": boolean(), "double_q": boolean(), "prioritized": boolean(),
-                  "alpha": real(0.0, math.inf), "beta_0": real(0.0, 1.0),
-                  "prio_eps": real(0.0, math.inf, open_low=True), "dueling_net_arch": layers(),
-                  "distributional": boolean(), **N_QUANTILES},
+            keys=_PCDQN_KEYS,
+            defaults=_shared(_PCDQN_KEYS),
             network={"net_arch": list(DEFAULT_NET_ARCH), "dueling": True, "dueling_net_arch": [],
                      "distributional": False, "n_quantiles": 50},
             policy_keys=("net_arch", "dueling_net_arch"),
+            chains=dueling_chains,
             weights=r"q_net(_target)?\.q_net\.(trunk|q|value|advantage)",
             description="a pcdqn network",
-            packs=True,
+            pack="sb3_pcdqn.dqn.packed:PackedPCDQN",
         ),
         Learner(
             name="sb3_dqn",
             algorithm="sb3_pcdqn.baselines.dqn:TrialDQN",
             policy="stable_baselines3.dqn.policies:DQNPolicy",
-            keys={**DQN_KEYS, **N_STEPS},
+            keys=_SB3_DQN_KEYS,
+            defaults=_shared(_SB3_DQN_KEYS),
             network={"net_arch": list(DEFAULT_NET_ARCH)},
             policy_keys=("net_arch",),
+            chains=q_chains,
             weights=r"q_net(_target)?\.q_net\.\d",
             description="an sb3_dqn network",
-            pcdqn_defaults=True,
         ),
         Learner(
             name="qrdqn",
             algorithm="sb3_pcdqn.baselines.qrdqn:TrialQRDQN",
             policy="sb3_contrib.qrdqn.policies:QRDQNPolicy",
-            keys={**DQN_KEYS, **N_QUANTILES},
+            keys=_QRDQN_KEYS,
+            defaults=_shared(_QRDQN_KEYS),
             network={"net_arch": list(DEFAULT_NET_ARCH), "n_quantiles": 50},
             policy_keys=("net_arch", "n_quantiles"),
+            chains=quantile_chains,
             weights=r"quantile_net(_target)?\.",
             description="a qrdqn network",
-            pcdqn_defaults=True,
         ),
-        Learner(
+        Scripted(
             name="planner",
             algorithm="sb3_pcdqn.baselines.planner:Planner",
-            policy="",
-            keys={},
-            network={},
-            policy_keys=(),
-            weights=r"(?!)",  # it saves no tensors
             description="the planner baseline (no network)",
-            has_network=False,
         ),
     )
 }
 
-#: every ``algo`` key of any learner: its check, and the learners that take it (in registry order)
-ALGO_SCHEMA: dict[str, tuple[Check, tuple[str, ...]]] = {}
+
+class AlgoKey(NamedTuple):
+    """An ``algo`` key of the registry: its check, and the learners that take it (in registry order)."""
+
+    check: Check
+    learners: tuple[str, ...]
+
+
+#: every ``algo`` key of any learner, by name
+ALGO_SCHEMA: dict[str, AlgoKey] = {}
 
 
 def _index_keys() -> None:
     ALGO_SCHEMA.clear()
     for learner in LEARNERS.values():
         for key, check in learner.keys.items():
-            ALGO_SCHEMA[key] = (check, tuple(n for n, other in LEARNERS.items() if key in other.keys))
+            ALGO_SCHEMA[key] = AlgoKey(check, tuple(n for n, other in LEARNERS.items() if key in other.keys))
 
 
-def register(learner: Learner) -> None:
+def check_algo(key: Any, value: Any, learner: str | None = None) -> Any:
+    """``value`` of ``algo`` key ``key`` as its check returns it (a float field's string read as a float),
+    or a :class:`~sb3_pcdqn.errors.SettingError` (section ``"algo"``): an unknown key, a key ``learner``
+    does not take (with a learner), a value outside the key's range."""
+    if not isinstance(key, str) or key not in ALGO_SCHEMA:
+        known = ", ".join(ALGO_SCHEMA)
+        raise SettingError(f"unknown algo key {short_repr(key)}; known: {known}", keys=(str(key),), section="algo",
+                           reason=f"unknown algo key; known: {known}")
+    check, learners = ALGO_SCHEMA[key]
+    if learner is not None and learner not in learners:
+        raise SettingError(f"{key} does not apply to learner {learner!r} (it applies to {', '.join(learners)})",
+                           keys=(key,), section="algo")
+    return check.apply(key, value, section="algo")
+
+
+def register(learner: Method) -> None:
     """Add ``learner`` to :data:`LEARNERS` (a plugin's learner; the package's own are listed above).
 
     Grid files, the runner, ``evaluate`` and the benchmarks then know it by its name. Raises
@@ -202,9 +313,9 @@ def register(learner: Learner) -> None:
     if learner.name in LEARNERS:
         raise ValueError(f"a learner named {learner.name!r} is registered already")
     for key, check in learner.keys.items():
-        if key in ALGO_SCHEMA and ALGO_SCHEMA[key][0][1] != check[1]:
-            raise ValueError(f"{learner.name}: algo key {key!r} allows {check[1]}, other learners "
-                             f"{ALGO_SCHEMA[key][0][1]}")
+        if key in ALGO_SCHEMA and ALGO_SCHEMA[key].check.text != check.text:
+            raise ValueError(f"{learner.name}: algo key {key!r} allows {check.text}, other learners "
+                             f"{ALGO_SCHEMA[key].check.text}")
     LEARNERS[learner.name] = learner
     _index_keys()
 
@@ -219,17 +330,3 @@ def _resolve(target: str) -> Any:
 
 def _copy(value: Any) -> Any:
     return list(value) if isinstance(value, list) else value
-
-
-def shared_pcdqn_defaults(cls: type[BaseAlgorithm]) -> dict[str, Any]:
-    """PCDQN's defaults of the hyperparameters ``cls`` also takes (not those the builder sets: policy,
-    env, seed, policy and buffer kwargs, device, logging)."""
-    return dict(_shared_pcdqn_defaults(cls))
-
-
-@cache
-def _shared_pcdqn_defaults(cls: type[BaseAlgorithm]) -> dict[str, Any]:
-    pcdqn = LEARNERS["pcdqn"].algorithm_class()
-    accepted = inspect.signature(cls.__init__).parameters
-    return {k: p.default for k, p in inspect.signature(pcdqn.__init__).parameters.items()
-            if p.default is not inspect.Parameter.empty and k in accepted and k not in _BUILDER_KEYS}

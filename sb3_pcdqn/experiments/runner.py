@@ -28,12 +28,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_pcdqn.dqn.trials import LearnProgress, TrialRecorder
 from sb3_pcdqn.envs.records import TrialRecord, outcome_rates
-from sb3_pcdqn.envs.vec_env import MinefieldVecEnv, make_minefield_vec_env
+from sb3_pcdqn.envs.vec_env import MinefieldVecEnv
 from sb3_pcdqn.errors import DivergenceError
 from sb3_pcdqn.experiments.config import RunConfig
 from sb3_pcdqn.experiments.files import is_output_error, write_atomic
-from sb3_pcdqn.experiments.learners import LEARNERS
-from sb3_pcdqn.experiments.run_folder import CONFIG_MEMBER, DONE, check_run_folder, trials_csv
+from sb3_pcdqn.experiments.learners import LEARNERS, Learner
+from sb3_pcdqn.experiments.run_folder import CONFIG_FILE, CONFIG_MEMBER, DONE, check_run_folder, trials_csv
 
 MAX_PACK_SEEDS = 16
 """Most seeds one pack trains together (:func:`run_pack`); more seeds of one cell make more packs. Past ten
@@ -89,10 +89,10 @@ def run_one(run: RunConfig, run_dir: Path, progress: bool = False, device: str =
 
 def _train_into(run: RunConfig, run_dir: Path, progress: bool, device: str,
                 tensorboard_log: str | None) -> dict[str, Any]:
-    write_atomic(run_dir / "config.yaml", yaml.safe_dump(run.to_dict(), sort_keys=False))
+    write_atomic(run_dir / CONFIG_FILE, yaml.safe_dump(run.to_dict(), sort_keys=False))
     started = datetime.now(timezone.utc)
     t0 = time.perf_counter()
-    env = make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env)
+    env = MinefieldVecEnv(run.env, n_worlds=run.train.n_worlds, seed=run.seed)
     model = build_model(run, env, device=device, tensorboard_log=tensorboard_log)
     recorder = TrialRecorder()
     callbacks: list[BaseCallback] = [recorder, LearnProgress(f"train {run.run_id}")] if progress else [recorder]
@@ -128,16 +128,10 @@ def _write_outputs(run: RunConfig, run_dir: Path, model: BaseAlgorithm, recorded
 
 
 # ------------------------------------------------------------------------------ packed seeds
-def pack_key(run: RunConfig) -> tuple[str, str] | None:
+def pack_key(run: RunConfig) -> Any:
     """Runs with the same key train together in one process (:func:`run_pack`); None: this run trains alone.
-
-    The key is the run with its seed and id left out, for learners that pack (``Learner.packs``).
-    """
-    if not LEARNERS[run.learner].packs:
-        return None
-    data = run.to_dict()
-    del data["seed"], data["run_id"]
-    return run.learner, json.dumps(data, sort_keys=True, default=str)
+    The learner's entry decides (:meth:`~.learners.Method.pack_key`)."""
+    return LEARNERS[run.learner].pack_key(run.to_dict())
 
 
 def pack_units(runs: list[RunConfig]) -> list[list[RunConfig]]:
@@ -159,19 +153,21 @@ def pack_units(runs: list[RunConfig]) -> list[list[RunConfig]]:
 
 
 def build_pack(runs: list[RunConfig], device: str = "auto", tensorboard_log: str | None = None) -> Any:
-    """A :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` of ``runs`` (one config, at most :data:`MAX_PACK_SEEDS`
-    seeds): each run's model as :func:`build_model` builds it, on one env of the runs' seed groups."""
-    from sb3_pcdqn.dqn.packed import PackedPCDQN
-
+    """The learner's pack (:attr:`~.learners.Learner.pack`: :class:`~sb3_pcdqn.dqn.packed.PackedPCDQN` for
+    pcdqn) of ``runs`` (one config, at most :data:`MAX_PACK_SEEDS` seeds): each run's model as
+    :func:`build_model` builds it, on one env of the runs' seed groups."""
+    learner = LEARNERS[runs[0].learner]
+    if not isinstance(learner, Learner) or learner.pack is None:
+        raise ValueError(f"learner {runs[0].learner!r} does not pack: its runs train one by one (run_one)")
+    pack_class = learner.pack_class()
     if len(runs) > MAX_PACK_SEEDS:
         raise ValueError(f"a pack trains at most {MAX_PACK_SEEDS} seeds, got {len(runs)}: split them (see pack_units)")
 
     first = runs[0]
-    models = [build_model(run, make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=run.seed, **run.env),
+    models = [build_model(run, MinefieldVecEnv(run.env, n_worlds=run.train.n_worlds, seed=run.seed),
                           device=device, tensorboard_log=tensorboard_log) for run in runs]
-    env = make_minefield_vec_env(n_worlds=first.train.n_worlds * len(runs), seed=[r.seed for r in runs],
-                                 **first.env)
-    return PackedPCDQN(models, env)  # type: ignore[arg-type]
+    env = MinefieldVecEnv(first.env, n_worlds=first.train.n_worlds * len(runs), seed=[r.seed for r in runs])
+    return pack_class(models, env)
 
 
 def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
@@ -197,7 +193,7 @@ def run_pack(runs: list[RunConfig], run_dirs: list[Path], device: str = "auto",
     results: dict[str, dict[str, Any] | Exception] = {}
     try:
         for run, run_dir in zip(runs, run_dirs):
-            write_atomic(run_dir / "config.yaml", yaml.safe_dump(run.to_dict(), sort_keys=False))
+            write_atomic(run_dir / CONFIG_FILE, yaml.safe_dump(run.to_dict(), sort_keys=False))
         started = datetime.now(timezone.utc)
         t0 = time.perf_counter()
         pack = build_pack(runs, device=device, tensorboard_log=tensorboard_log)

@@ -34,7 +34,7 @@ import re
 import stat
 import warnings
 import zipfile
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,23 +43,15 @@ from typing import Any
 import torch as th
 
 from sb3_pcdqn.envs.config import MinefieldConfig
-from sb3_pcdqn.errors import ConfigError
-from sb3_pcdqn.experiments.config import RunConfig, check_placement
-from sb3_pcdqn.experiments.grid_file import (
-    MAX_RUNS,
-    TOP_KEYS,
-    check_algo_value,
-    check_train_value,
-    count_runs,
-    load_grid,
-    runs_text,
-)
-from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.errors import ConfigError, SettingError
+from sb3_pcdqn.experiments.config import RunConfig, RunSpec, resolve_run
+from sb3_pcdqn.experiments.grid_file import MAX_RUNS, TOP_KEYS, count_runs, load_grid, runs_text
+from sb3_pcdqn.experiments.learners import LEARNERS, Learner, check_algo
 from sb3_pcdqn.experiments.network_size import saved_numbers
-from sb3_pcdqn.experiments.run_folder import CONFIG_MEMBER
+from sb3_pcdqn.experiments.run_folder import CONFIG_FILE, CONFIG_MEMBER
 from sb3_pcdqn.experiments.yaml_reader import dotted, flat, parse_yaml, read_config_bytes, show, size_text
 
-FALLBACK_CONFIG = "config.yaml"
+FALLBACK_CONFIG = CONFIG_FILE
 """The run folder's config, read when the zip has no ``CONFIG_MEMBER`` (``sb3_pcdqn.yaml``)."""
 POLICY_MEMBER = "policy.pth"
 """The zip member holding the policy's state dict (online and target networks)."""
@@ -234,7 +226,7 @@ def _given_config(path: str | os.PathLike[str] | None, variant: str | None) -> t
     return _grid_run(path, data, variant)
 
 
-def _grid_run(path: Path, data: dict[Any, Any], variant: str | None) -> tuple[dict[str, Any], str]:
+def _grid_run(path: Path, data: dict[Any, Any], variant: str | None) -> tuple[RunConfig, str]:
     """The resolved run of the one cell ``variant`` names in the grid file ``path`` (``data``: its mapping)."""
     variants = data.get("variants")
     size = count_runs(data.get("grid"), len(variants) if isinstance(variants, dict) else 1)
@@ -258,8 +250,7 @@ def _grid_run(path: Path, data: dict[Any, Any], variant: str | None) -> tuple[di
             f"{path}: variant {chosen!r} names {len(cells)} cells of the grid ({names}{more}); evaluation takes "
             f"the config of one: pass the {FALLBACK_CONFIG} of the run that saved the zip, or a grid file in "
             "which the variant names one cell", limit=600))
-    run = next(iter(cells.values()))
-    return run.to_dict(), f"{path} (variant {chosen})"
+    return next(iter(cells.values())), f"{path} (variant {chosen})"  # resolved by load_grid: not resolved again
 
 
 @dataclass(frozen=True)
@@ -275,26 +266,43 @@ class SavedModel:
 
 # ---------------------------------------------------------------------------- the run config
 def _check_config(config: Any, source: str) -> tuple[dict[str, Any], MinefieldConfig, dict[str, Any]]:
-    """A run config as read from YAML, checked; with the task it describes and the network kwargs."""
+    """A run config as read from YAML, checked by the run resolver (:func:`~.config.resolve_run`) (or a grid
+    file's run, resolved already); with the task it describes and the network kwargs."""
+    if isinstance(config, RunConfig):
+        entry = _evaluated_learner(config.learner, source)
+        return config.to_dict(), config.env, entry.network_kwargs(config.algo)
     if not isinstance(config, dict):
         raise ValueError(f"{source}: the run config must be a mapping, got {type(config).__name__}")
     unknown = [k for k in config if k not in _RUN_KEYS]
     if unknown:
         raise ConfigError(f"unknown key(s) {show(unknown)}; a run config holds {', '.join(_RUN_KEYS)}", source)
     learner = config.get("learner")
-    evaluated = [name for name, entry in LEARNERS.items() if entry.has_network]
+    entry = _evaluated_learner(learner, source)
+    env = _env_knobs(config.get("env"), source)
+    algo = _algo_keys(entry, config.get("algo"), source)
+    train = _section(config.get("train"), source, "train")
+    seed = config.get("seed", 0)
+    try:
+        run = resolve_run(RunSpec(entry.name, env, algo, train), seed=seed if isinstance(seed, int) else 0)
+    except SettingError as err:
+        if err.section == "env":
+            raise ConfigError(f"not a valid minefield: {err}", source, "env") from None
+        raise ConfigError(err.reason, source, dotted((err.section, err.key)) if err.section else err.key) from None
+    return config, run.env, entry.network_kwargs(run.algo)
+
+
+def _evaluated_learner(learner: Any, source: str) -> Learner:
+    """The registry's entry of ``learner``, a learner with a network (the others have nothing to evaluate)."""
+    evaluated = [name for name, entry in LEARNERS.items() if isinstance(entry, Learner)]
     if not isinstance(learner, str) or learner not in LEARNERS:
         raise ConfigError(f"must be one of {', '.join(evaluated)} (the learners this package evaluates), "
                           f"got {show(learner)}", source, "learner")
-    if not LEARNERS[learner].has_network:
+    entry = LEARNERS[learner]
+    if not isinstance(entry, Learner):
         raise ConfigError(f"learner {learner!r} is a baseline with no network (it learns nothing and saves no "
                           "parameters): there is nothing to evaluate; its run folder's trials.csv is its result",
                           source, "learner")
-    task = _task(config.get("env"), source)
-    network = _network_kwargs(learner, config.get("algo"), source)
-    for key, value in _section(config.get("train"), source, "train").items():
-        check_train_value(key, value, _fail(source), ("train", key))
-    return config, task, network
+    return entry
 
 
 def _section(value: Any, source: str, name: str) -> dict[Any, Any]:
@@ -305,13 +313,8 @@ def _section(value: Any, source: str, name: str) -> dict[Any, Any]:
     return value
 
 
-def _fail(source: str) -> Callable[..., ConfigError]:
-    """The grid file's ``fail`` for a saved config: ``SOURCE: KEY.PATH: message`` (YAML lines are not kept)."""
-    return lambda message, *path: ConfigError(message, source, dotted(path) or None)
-
-
-def _task(env: Any, source: str) -> MinefieldConfig:
-    """The minefield the ``env`` knobs describe, checked as a grid's run is (the knobs, then the layout)."""
+def _env_knobs(env: Any, source: str) -> dict[str, Any]:
+    """The ``env`` knobs as plain values (the resolver checks them)."""
     if not isinstance(env, dict):
         raise ConfigError(f"must be a mapping of minefield knobs, got {show(env)}", source, "env")
     for key, value in env.items():
@@ -319,38 +322,26 @@ def _task(env: Any, source: str) -> MinefieldConfig:
             raise ConfigError(f"knob names are strings, got {show(key)}", source, "env")
         if not isinstance(value, (str, int, float)) or len(str(value)) > 100:  # no lists, maps, or long texts
             raise ConfigError(f"not a minefield knob value: {show(value)}", source, dotted(("env", key)))
-    try:
-        task = MinefieldConfig.from_kwargs(**env)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"not a valid minefield: {flat(e)}", source, "env") from None
-    try:
-        check_placement(task)
-    except ValueError as e:  # a field too crowded to lay out
-        raise ConfigError(flat(e), source, "env") from None
-    return task
+    return env
 
 
-def _network_kwargs(learner: str, algo: Any, source: str) -> dict[str, Any]:
-    """The policy constructor's network kwargs for the config's learner, defaults filled in.
-
-    Every ``algo`` key is checked as a grid file's (:data:`~sb3_pcdqn.experiments.learners.ALGO_SCHEMA`);
-    ``algo.policy_kwargs`` may repeat the network keys (those of the registry's learners), and wins.
-    """
+def _algo_keys(learner: Learner, algo: Any, source: str) -> dict[str, Any]:
+    """The run's ``algo`` keys, with ``algo.policy_kwargs`` (which may repeat the network keys of the
+    registry's learners, and wins) laid on top; its keys are checked here, for their path."""
     algo = _section(algo, source, "algo")
     policy_kwargs = _section(algo.get("policy_kwargs"), source, "algo.policy_kwargs")
-    values: dict[str, Any] = {}
-    network_keys = list(dict.fromkeys(key for other in LEARNERS.values() for key in other.network))
-    fail = _fail(source)
-    for key, value in algo.items():
-        if key not in ALGO_SCHEMA and key != "policy_kwargs":
-            raise fail(f"unknown algo key; known: {', '.join([*ALGO_SCHEMA, 'policy_kwargs'])}", "algo", key)
-        if key != "policy_kwargs":
-            values[key] = check_algo_value(key, value, fail, ("algo", key), learner)
+    network_keys = list(dict.fromkeys(key for other in LEARNERS.values() if isinstance(other, Learner)
+                                      for key in other.network))
+    values = {key: value for key, value in algo.items() if key != "policy_kwargs"}
     for key, value in policy_kwargs.items():
+        path = ("algo", "policy_kwargs", key)
         if key not in network_keys:
-            raise fail(f"unknown network key; known: {', '.join(network_keys)}", "algo", "policy_kwargs", key)
-        values[key] = check_algo_value(key, value, fail, ("algo", "policy_kwargs", key), learner)
-    return LEARNERS[learner].network_kwargs(values)
+            raise ConfigError(f"unknown network key; known: {', '.join(network_keys)}", source, dotted(path))
+        try:
+            values[key] = check_algo(key, value, learner.name)
+        except SettingError as err:
+            raise ConfigError(err.reason, source, dotted(path)) from None
+    return values
 
 
 # ---------------------------------------------------------------------------- reading a model
@@ -371,7 +362,9 @@ def read_model(zip_path: Path, config: str | os.PathLike[str] | None = None,
         _check_policy_member(archive, zip_path)
         data, source = _given_config(config, variant) or _own_config(archive, zip_path)
         run_config, task, network = _check_config(data, source)
-        numbers = saved_numbers(task, network)
+        learner = LEARNERS[run_config["learner"]]
+        assert isinstance(learner, Learner)  # _check_config refuses the others
+        numbers = saved_numbers(learner, task, network)
         limit = min(MAX_POLICY_BYTES, 8 * numbers + POLICY_SLACK)
         why = (f"the {limit} bytes that the config's {run_config['learner']} network can fill ({numbers} weights and "
                f"biases, online and target, at 8 bytes each, plus {size_text(POLICY_SLACK)}): the config does not "

@@ -29,17 +29,16 @@ them within one report, not across machines.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-import yaml
 
 from sb3_pcdqn.experiments.figures import BAND_LABEL, agg_figure, save_figure, style_axes
 from sb3_pcdqn.experiments.intervals import cell_axes, plain
+from sb3_pcdqn.experiments.run_folder import run_timing
 from sb3_pcdqn.experiments.stats import t_half_width
 
 AXIS = "env.n_agents"
@@ -65,7 +64,7 @@ def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
         values = key if isinstance(key, tuple) else (key,)
         cell = {axis: plain(value) for axis, value in zip(axes, values)}
         success = frame["success"].to_numpy(dtype=float)
-        timing = np.array([_timing(runs_dir / run_id) for run_id in frame["run_id"]])  # (seeds, 3)
+        timing = np.array([run_timing(runs_dir / run_id) for run_id in frame["run_id"]])  # (seeds, 3)
         wall, agent_steps = timing[:, 0], timing[:, 1] / timing[:, 0]
         slots = timing[:, 2]
         mean_rate = float(agent_steps.mean())
@@ -80,20 +79,6 @@ def scaling_table(out_dir: str | Path, intervals: pd.DataFrame) -> pd.DataFrame:
             "us_per_agent_step": 1e6 / mean_rate,
         })
     return pd.DataFrame(rows, columns=[*axes, *SCALING_COLUMNS])
-
-
-def _timing(run_dir: Path) -> tuple[float, float, float]:
-    """(wall_time_s, timesteps, slots = n_worlds * n_agents) of a finished run."""
-    try:
-        info = json.loads((run_dir / "run.json").read_text())
-        config = yaml.safe_load((run_dir / "config.yaml").read_text())
-        wall, timesteps = float(info["wall_time_s"]), float(info["timesteps"])
-        slots = float(config["train"]["n_worlds"]) * float(config["env"]["n_agents"])
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ValueError(f"{run_dir}: run.json/config.yaml lacks the timing of the run ({error})") from None
-    if not (wall > 0 and timesteps > 0 and slots > 0):
-        raise ValueError(f"{run_dir}: run.json has wall_time_s {wall} and timesteps {timesteps}; both must be > 0")
-    return wall, timesteps, slots
 
 
 def plot_scaling(table: pd.DataFrame, path: str | Path) -> Path:

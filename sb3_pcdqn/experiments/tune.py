@@ -98,9 +98,9 @@ def _objective(tune: TuneConfig, budget: int) -> Any:
         scores = []
         for i, seed in enumerate(tune.seeds):
             run = replace(base, seed=seed)
-            from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+            from sb3_pcdqn.envs.vec_env import MinefieldVecEnv
 
-            env = make_minefield_vec_env(n_worlds=run.train.n_worlds, seed=seed, **run.env)
+            env = MinefieldVecEnv(run.env, n_worlds=run.train.n_worlds, seed=seed)
             model = build_model(run, env)
             reporter = _IntervalReporter(trial, run.train.interval, i * n_intervals)
             try:

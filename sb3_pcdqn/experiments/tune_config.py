@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sb3_pcdqn.envs.config import PAPER_SYMBOLS, MinefieldConfig, short_repr
-from sb3_pcdqn.errors import ConfigError
-from sb3_pcdqn.experiments.config import MAX_SEED, GridConfig, RunConfig, check_placement, knob_of
+from sb3_pcdqn.envs.config import PAPER_SYMBOLS, MinefieldConfig
+from sb3_pcdqn.envs.reward import discount_follows_learner
+from sb3_pcdqn.errors import ConfigError, SettingError, short_repr
+from sb3_pcdqn.experiments.config import MAX_SEED, GridConfig, RunConfig
 from sb3_pcdqn.experiments.grid_file import MAX_RUNS, merge_fragments, parse_grid
 from sb3_pcdqn.experiments.learners import ALGO_SCHEMA
 from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
@@ -156,7 +157,7 @@ def _parse_search(search: Any, fail: Any, run: RunConfig) -> tuple[Param, ...]:
                        "search", raw_name)
         if section == "env" and key not in MinefieldConfig.__dataclass_fields__:
             raise fail("unknown env knob", "search", raw_name)
-        if section == "algo" and (key not in ALGO_SCHEMA or run.learner not in ALGO_SCHEMA[key][1]):
+        if section == "algo" and (key not in ALGO_SCHEMA or run.learner not in ALGO_SCHEMA[key].learners):
             raise fail(f"not an algo key of learner {run.learner!r}", "search", raw_name)
         if name in raw_names:
             raise fail(f"searched twice (also as {dotted((raw_names[name],))})", "search", raw_name)
@@ -217,7 +218,7 @@ def _check_corners(params: list[Param], run: RunConfig, fail: Any, raw_names: di
     and largest of every list of choices.
     """
     coupled = [p for p in params if (p.name.partition(".")[0] == "env" and p.name.partition(".")[2] in COUPLED_KNOBS)
-               or (p.name == "algo.gamma" and run.env.get("reward") == "shaped")]
+               or (p.name == "algo.gamma" and discount_follows_learner(run.spec.env))]
     if len(coupled) < 2:
         return
     ends: list[list[Any]] = []
@@ -231,10 +232,10 @@ def _check_corners(params: list[Param], run: RunConfig, fail: Any, raw_names: di
         values = dict(zip((p.name for p in coupled), corner))
         try:
             apply_values(run, values)
-        except (ConfigError, ValueError) as err:
-            reason = err.reason if isinstance(err, ConfigError) else str(err)
-            knob = knob_of(err)
-            blamed = f"env.{knob}" if f"env.{knob}" in values else coupled[0].name
+        except SettingError as err:
+            reason = str(err)
+            blamed = next((f"{err.section}.{key}" for key in err.keys if f"{err.section}.{key}" in values),
+                          coupled[0].name)
             shown = ", ".join(f"{name.partition('.')[2]}={short_repr(v)}" for name, v in values.items())
             raise fail(f"the searched values do not fit together at {shown}: {reason}", "search",
                        raw_names[blamed]) from None
@@ -242,7 +243,7 @@ def _check_corners(params: list[Param], run: RunConfig, fail: Any, raw_names: di
 
 def _integer_knob(section: str, key: str) -> bool:
     if section == "algo":
-        return ALGO_SCHEMA[key][0][1].startswith("an integer")
+        return ALGO_SCHEMA[key].check.integer
     default = getattr(MinefieldConfig(), key)
     return isinstance(default, int) and not isinstance(default, bool)
 
@@ -251,27 +252,14 @@ def _check_value(param: Param, value: Any, run: RunConfig, fail: Any, raw_name: 
     """Refuse a range end or choice the knob does not allow (with the file's other settings)."""
     try:
         apply_values(run, {param.name: int(value) if param.integer else value})
-    except (ConfigError, ValueError) as err:
-        reason = err.reason if isinstance(err, ConfigError) else str(err)
+    except SettingError as err:
+        reason = str(err)
         raise fail(f"{short_repr(value)} is outside the knob's range: {reason}", "search", raw_name) from None
 
 
 def apply_values(run: RunConfig, values: dict[str, Any]) -> RunConfig:
-    """``run`` with the searched values set (validated): a trial's run, a range end, a corner. Under
-    ``reward: shaped`` a searched ``algo.gamma`` sets ``env.potential_gamma`` too, unless that is searched."""
-    env, algo = dict(run.env), dict(run.algo)
-    for name, value in values.items():
-        section, _, key = name.partition(".")
-        if section == "env":
-            env[key] = value
-        else:
-            (check, text), _ = ALGO_SCHEMA[key]
-            try:
-                algo[key] = check(value)
-            except ValueError:
-                raise ConfigError(f"must be {text}, got {short_repr(value)}", key=name) from None
-    if env.get("reward") == "shaped" and "algo.gamma" in values and "env.potential_gamma" not in values:
-        env["potential_gamma"] = algo["gamma"]  # the shaping's discount follows the searched gamma
-    config = MinefieldConfig.from_kwargs(**env)
-    check_placement(config)
-    return replace(run, env=config.to_dict(), algo=algo)
+    """``run`` with the searched ``section.key`` values laid over its spec and resolved again
+    (:func:`~.config.resolve_run`): a trial's run, a range end, a corner; a ``SettingError`` if they do not
+    fit. Under ``reward: shaped`` a searched ``algo.gamma`` sets ``env.potential_gamma`` too, unless the
+    file or the search sets that (the resolver's rule, :func:`~sb3_pcdqn.envs.reward.with_learner_gamma`)."""
+    return run.over(values)

@@ -24,8 +24,7 @@ from typing import Any, cast
 
 import yaml
 
-from sb3_pcdqn.envs.config import short_repr
-from sb3_pcdqn.errors import ConfigError, one_line
+from sb3_pcdqn.errors import ConfigError, one_line, short_repr
 
 MAX_FILE_BYTES = 1 << 20  # a config file larger than this is not one
 MAX_DEPTH = 32  # nesting levels of a config document
