@@ -12,7 +12,7 @@ import numpy as np
 from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.records import RATE_COLUMNS, TrialRecord, finished_trials, outcome_rates
 from sb3_pcdqn.errors import PCDQNError
-from sb3_pcdqn.experiments.limits import MAX_AGENT_STEPS, MAX_RUNS
+from sb3_pcdqn.experiments.schema.limits import MAX_AGENT_STEPS, MAX_RUNS
 from sb3_pcdqn.grids import shipped
 from sb3_pcdqn.lifeline import SIGNAL_STATUS, Terminated, signals_handled
 
@@ -194,7 +194,7 @@ _SHIPPED = ", ".join(shipped())  # the shipped grids' names, for help texts and 
 
 
 INCOMPLETE_STATUS = 5
-"""The exit status of a shared grid's worker that stopped with runs unfinished (see :mod:`.experiments.grid`)."""
+"""The exit status of a shared grid's worker that stopped with runs unfinished (:mod:`.experiments.running.grid`)."""
 
 
 def _fail(verb: str, message: object, status: int) -> int:
@@ -207,7 +207,7 @@ def _os_error(err: OSError) -> str:
     import os
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.files import is_temporary
+    from sb3_pcdqn.experiments.folders.files import is_temporary
 
     if err.filename is None:
         return str(err)
@@ -223,9 +223,9 @@ def _print_rates(rates: dict[str, float]) -> None:
 def _train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.grid_file import default_grid, load_grid
-    from sb3_pcdqn.experiments.run_folder import is_finished
-    from sb3_pcdqn.experiments.runner import run_one
+    from sb3_pcdqn.experiments.folders.run_folder import is_finished
+    from sb3_pcdqn.experiments.running.runner import run_one
+    from sb3_pcdqn.experiments.schema.grid_file import default_grid, load_grid
 
     device, tensorboard_log = _training_options(args)
     if args.config:
@@ -233,7 +233,7 @@ def _train(args: argparse.Namespace) -> int:
     else:
         grid = default_grid()
         if args.override:
-            from sb3_pcdqn.experiments.grid_file import merge_fragments, parse_grid
+            from sb3_pcdqn.experiments.schema.grid_file import merge_fragments, parse_grid
 
             data = merge_fragments({"name": "pcdqn"}, {}, "<defaults>", tuple(args.override))
             grid = parse_grid(data, source="<defaults>", default_name="pcdqn")
@@ -265,8 +265,8 @@ def _train(args: argparse.Namespace) -> int:
 def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.grid import run_grid
-    from sb3_pcdqn.experiments.grid_file import load_grid
+    from sb3_pcdqn.experiments.running.grid import run_grid
+    from sb3_pcdqn.experiments.schema.grid_file import load_grid
 
     device, tensorboard_log = _training_options(args)
     grid = load_grid(_config_path(args.config), overrides=tuple(args.override), max_runs=args.max_runs)
@@ -288,7 +288,7 @@ def _grid(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from sb3_pcdqn.experiments.tune import run_tune
+    from sb3_pcdqn.experiments.tuning.tune import run_tune
 
     result = run_tune(_config_path(args.config), args.out, n_trials=args.trials, jobs=args.jobs,
                       storage=args.storage, study_name=args.study, progress=not args.no_progress,
@@ -305,8 +305,8 @@ def _tune(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.report import has_finished_runs, write_report
-    from sb3_pcdqn.experiments.workers import folder_lock
+    from sb3_pcdqn.experiments.folders.workers import folder_lock
+    from sb3_pcdqn.experiments.reports.report import has_finished_runs, write_report
 
     folder = Path(args.folder)
     if not folder.is_dir():
@@ -327,8 +327,8 @@ def _report(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from sb3_pcdqn.experiments.compare import compare, load_cell, markdown
-    from sb3_pcdqn.experiments.files import write_atomic
+    from sb3_pcdqn.experiments.folders.files import write_atomic
+    from sb3_pcdqn.experiments.reports.compare import compare, load_cell, markdown
 
     table = compare([(name, load_cell(name)) for name in args.cells], args.metric)
     if args.out:
@@ -338,7 +338,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from sb3_pcdqn.experiments.evaluate import evaluate
+    from sb3_pcdqn.experiments.evaluation.evaluate import evaluate
 
     result = evaluate(args.zip, trials=args.trials, seed=args.seed, csv_path=args.csv, gif_path=args.gif,
                       trust=args.trust, config=_config_path(args.config) if args.config else None,

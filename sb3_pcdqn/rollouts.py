@@ -1,6 +1,6 @@
 """Greedy rollouts of a policy on the minefield VecEnv, counted in trials (the paper's unit).
 
-For a saved model's zip, see :func:`sb3_pcdqn.experiments.evaluate.evaluate`, which builds the env and
+For a saved model's zip, see :func:`sb3_pcdqn.experiments.evaluation.evaluate.evaluate`, which builds the env and
 the network from the zip's config and then calls :func:`run_trials`.
 """
 

@@ -11,13 +11,13 @@ import yaml
 from cli_helpers import run_cli, tiny_tune
 
 from sb3_pcdqn.errors import ConfigError
-from sb3_pcdqn.experiments import grid as grid_module
-from sb3_pcdqn.experiments import runner
-from sb3_pcdqn.experiments.config import GridConfig
-from sb3_pcdqn.experiments.evaluate import MAX_AGENT_STEPS, agent_steps, evaluate
-from sb3_pcdqn.experiments.grid import run_grid
-from sb3_pcdqn.experiments.grid_file import MAX_RUNS, count_runs, load_grid, parse_grid
-from sb3_pcdqn.experiments.tune_config import load_tune
+from sb3_pcdqn.experiments.evaluation.evaluate import MAX_AGENT_STEPS, agent_steps, evaluate
+from sb3_pcdqn.experiments.running import grid as grid_module
+from sb3_pcdqn.experiments.running import runner
+from sb3_pcdqn.experiments.running.grid import run_grid
+from sb3_pcdqn.experiments.schema.config import GridConfig
+from sb3_pcdqn.experiments.schema.grid_file import MAX_RUNS, count_runs, load_grid, parse_grid
+from sb3_pcdqn.experiments.tuning.tune_config import load_tune
 
 TINY = {"env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
         "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
@@ -127,7 +127,7 @@ def test_split_packs_give_the_bytes_of_one_by_one(tmp_path, monkeypatch) -> None
 @pytest.fixture(scope="module")
 def model_zip(tmp_path_factory) -> Path:
     from sb3_pcdqn.envs.vec_env import MinefieldVecEnv
-    from sb3_pcdqn.experiments.runner import build_model, save_model
+    from sb3_pcdqn.experiments.running.runner import build_model, save_model
 
     run = parse_grid({"name": "ev", "env": TINY["env"]}).runs()[0]
     model = build_model(run, MinefieldVecEnv(run.env, n_worlds=1, seed=0), device="cpu")
@@ -147,7 +147,7 @@ def test_agent_steps_by_hand() -> None:
 
 
 def test_an_evaluation_beyond_the_budget_is_refused_before_it_runs(model_zip, tmp_path, monkeypatch) -> None:
-    import sb3_pcdqn.experiments.evaluate as evaluate_module
+    import sb3_pcdqn.experiments.evaluation.evaluate as evaluate_module
 
     def refuse(*args: Any, **kwargs: Any) -> None:
         raise AssertionError("the evaluation ran")
@@ -179,8 +179,8 @@ def test_the_policy_limit_counts_every_number_of_the_network(envkw) -> None:
     """saved_numbers, which sets how much of policy.pth is read, is the state dict's exact size."""
     from sb3_pcdqn.envs.config import MinefieldConfig
     from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-    from sb3_pcdqn.experiments.learners import LEARNERS, Learner
-    from sb3_pcdqn.experiments.network_size import saved_numbers
+    from sb3_pcdqn.experiments.schema.learners import LEARNERS, Learner
+    from sb3_pcdqn.experiments.schema.network_size import saved_numbers
 
     env = make_minefield_vec_env(n_worlds=1, seed=0, **envkw)
     task = MinefieldConfig.from_kwargs(**envkw)

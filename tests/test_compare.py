@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from cli_helpers import CLI
 
-from sb3_pcdqn.experiments.compare import compare, load_cell, markdown
+from sb3_pcdqn.experiments.reports.compare import compare, load_cell, markdown
 
 T_975_1 = 12.706204736174707  # scipy.stats.t.ppf(0.975, 1)
 SD_PAIR = 0.1 * math.sqrt(2)  # sample sd (ddof 1) of two values 0.2 apart

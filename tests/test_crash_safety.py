@@ -35,7 +35,7 @@ import pytest
 import yaml
 from cli_helpers import CLI, run_cli, tiny_tune
 
-from sb3_pcdqn.experiments.files import is_temporary
+from sb3_pcdqn.experiments.folders.files import is_temporary
 
 SMOKE_YAML = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "smoke.yaml"
 SLOW_WRITES = Path(__file__).resolve().parent / "slow_writes.py"
@@ -215,7 +215,7 @@ def test_smoke_grid_run_again_and_with_two_jobs_gives_the_same_bytes(reference: 
 def test_a_run_folder_missing_a_file_is_run_again(reference: dict[str, Any], tmp_path: Path) -> None:
     """A folder with ``DONE`` but without another run file (left by a crash, a hand or a racing process) is
     unfinished: the next grid trains it again, never a usage error, and gives the uninterrupted bytes."""
-    from sb3_pcdqn.experiments.run_folder import is_finished
+    from sb3_pcdqn.experiments.folders.run_folder import is_finished
 
     shutil.copytree(reference["out"], tmp_path / "out")
     run = tmp_path / "out" / "runs" / "pcdqn__seed=0"

@@ -27,12 +27,12 @@ from stable_baselines3 import DQN
 
 from sb3_pcdqn import PCDQN, make_minefield_vec_env
 from sb3_pcdqn.envs.core import OUTCOMES
-from sb3_pcdqn.experiments.evaluate import (
+from sb3_pcdqn.experiments.evaluation.evaluate import (
     evaluate,
     load_policy,
     read_run_config,
 )
-from sb3_pcdqn.experiments.run_folder import CONFIG_MEMBER, TRIAL_COLUMNS
+from sb3_pcdqn.experiments.folders.run_folder import CONFIG_MEMBER, TRIAL_COLUMNS
 
 ENV: dict[str, Any] = {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20}
 COMMON: dict[str, Any] = {"learning_starts": 100, "buffer_size": 2_000, "batch_size": 32, "target_update_interval": 100}
@@ -860,7 +860,7 @@ def test_a_config_at_max_steps_evaluates(trained, tmp_path):
 def test_a_step_that_senses_too_many_cells_is_refused_before_the_env_is_built(trained, tmp_path, monkeypatch):
     from cli_helpers import time_limit
 
-    import sb3_pcdqn.experiments.evaluate as module
+    import sb3_pcdqn.experiments.evaluation.evaluate as module
 
     built: list[dict] = []
     monkeypatch.setattr(module, "make_minefield_vec_env",

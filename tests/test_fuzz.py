@@ -46,11 +46,11 @@ from sb3_pcdqn.envs.config import (
     MinefieldConfig,
 )
 from sb3_pcdqn.errors import ConfigError
-from sb3_pcdqn.experiments.config import ENV_KNOBS, TRAIN_SCHEMA
-from sb3_pcdqn.experiments.grid_file import load_grid
-from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS
-from sb3_pcdqn.experiments.tune_config import ALIASES, TUNE_KEYS, load_tune
-from sb3_pcdqn.experiments.yaml_reader import dotted
+from sb3_pcdqn.experiments.schema.config import ENV_KNOBS, TRAIN_SCHEMA
+from sb3_pcdqn.experiments.schema.grid_file import load_grid
+from sb3_pcdqn.experiments.schema.learners import ALGO_SCHEMA, LEARNERS
+from sb3_pcdqn.experiments.schema.yaml_reader import dotted
+from sb3_pcdqn.experiments.tuning.tune_config import ALIASES, TUNE_KEYS, load_tune
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE: dict[str, Any] = yaml.safe_load((ROOT / "sb3_pcdqn" / "grids" / "smoke.yaml").read_text())

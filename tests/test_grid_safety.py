@@ -83,7 +83,7 @@ def test_a_failed_run_leaves_no_folder(tmp_path: Path) -> None:
 
 
 def test_report_refuses_a_folder_a_grid_is_working_on(tmp_path: Path) -> None:
-    from sb3_pcdqn.experiments.workers import folder_lock
+    from sb3_pcdqn.experiments.folders.workers import folder_lock
 
     out = tmp_path / "out"
     assert run_cli(["grid", _grid(tmp_path / "g.yaml"), "--out", out, "--no-progress"], tmp_path).returncode == 0
@@ -100,7 +100,7 @@ def test_a_written_file_s_folder_is_flushed_after_the_rename(tmp_path: Path, mon
     import os
     import stat
 
-    from sb3_pcdqn.experiments.files import write_atomic
+    from sb3_pcdqn.experiments.folders.files import write_atomic
 
     synced: list[tuple[str, bool]] = []
     fsync = os.fsync

@@ -13,7 +13,7 @@ import pytest
 import sqlalchemy as sa
 from cli_helpers import CLI
 
-from sb3_pcdqn.experiments.run_folder import DONE
+from sb3_pcdqn.experiments.folders.run_folder import DONE
 
 ROOT = Path(__file__).resolve().parents[1]
 LOCAL_URL = "postgresql://sb3pcdqn:sb3pcdqn@127.0.0.1:5432/postgres"

@@ -87,7 +87,7 @@ def _is_package_init(module: str) -> bool:
 
 def test_the_graph_sees_the_package():
     graph = _graph()
-    assert {"sb3_pcdqn.cli", "sb3_pcdqn.envs.core", "sb3_pcdqn.experiments.grid"} <= set(graph)
+    assert {"sb3_pcdqn.cli", "sb3_pcdqn.envs.core", "sb3_pcdqn.experiments.running.grid"} <= set(graph)
     assert "sb3_pcdqn.envs.core" in graph["sb3_pcdqn.envs.sim"]
 
 
@@ -140,15 +140,63 @@ def test_the_algorithm_package_does_not_import_baselines_or_experiments():
                                               "sb3_pcdqn.cli")), f"{name}:{line} imports {module}"
 
 
+# --------------------------------------------------------------------- experiments/ by concern
+#: the subpackages of ``experiments/``, lowest first: each imports only those before it
+EXPERIMENT_LAYERS = ("schema", "folders", "evaluation", "reports", "running", "tuning")
+EXPERIMENTS = PACKAGE / "experiments"
+
+
+def _subpackage(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[2] if len(parts) > 3 and parts[:2] == ["sb3_pcdqn", "experiments"] else None
+
+
+def test_experiments_is_grouped_by_concern_into_documented_subpackages():
+    assert not [p.name for p in EXPERIMENTS.glob("*.py") if p.name != "__init__.py"], "a module outside a subpackage"
+    found = {p.name for p in EXPERIMENTS.iterdir() if (p / "__init__.py").is_file()}
+    assert found == set(EXPERIMENT_LAYERS)
+    for layer in EXPERIMENT_LAYERS:
+        init = EXPERIMENTS / layer / "__init__.py"
+        doc = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8")))
+        assert doc and len(doc.splitlines()) == 1, f"{layer}: a one-line docstring of what it holds"
+        assert len(init.read_text(encoding="utf-8").splitlines()) == 1, f"{layer}/__init__.py imports nothing"
+
+
+def _upward(modules: dict[str, Path]) -> list[str]:
+    """Imports (at module level or in a function) from a subpackage of ``experiments/`` into a higher one
+    of :data:`EXPERIMENT_LAYERS`, as ``file:line: importer -> imported``."""
+    upward = []
+    for name, path in modules.items():
+        own = _subpackage(name)
+        for module, names, line in _imports(name, path) if own else []:
+            for target in [f"{module}.{n}" for n in names if f"{module}.{n}" in modules] or [module]:
+                other = _subpackage(target) or _subpackage(f"{target}.x")
+                if other in EXPERIMENT_LAYERS and EXPERIMENT_LAYERS.index(other) > EXPERIMENT_LAYERS.index(own):
+                    upward.append(f"{path.name}:{line}: {name} -> {target}")
+    return upward
+
+
+def test_experiments_subpackages_import_only_those_below():
+    assert not _upward(MODULES), "\n".join(_upward(MODULES))
+
+
+def test_the_subpackage_check_sees_an_upward_import(tmp_path):
+    (tmp_path / "a.py").write_text("def f():\n    from sb3_pcdqn.experiments.tuning import tune\n", encoding="utf-8")
+    (tmp_path / "b.py").write_text("from sb3_pcdqn.experiments.schema.config import RunConfig\n", encoding="utf-8")
+    fake = {"sb3_pcdqn.experiments.folders.a": tmp_path / "a.py", "sb3_pcdqn.experiments.running.b": tmp_path / "b.py",
+            "sb3_pcdqn.experiments.tuning.tune": tmp_path / "a.py"}
+    assert _upward(fake) == ["a.py:2: sb3_pcdqn.experiments.folders.a -> sb3_pcdqn.experiments.tuning.tune"]
+
+
 # --------------------------------------------------------------------- other objects' private attributes
 REPO = PACKAGE.parent
 #: every read or write of another object's underscore attribute (``obj._x``, ``obj`` not ``self``, ``cls`` or
 #: ``super()``) outside ``sb3_pcdqn/dqn``, by file and expression, with the reason it is there
 PRIVATE_ATTRIBUTES_ALLOWED = {
-    ("sb3_pcdqn/experiments/storage.py", "study._storage"):
+    ("sb3_pcdqn/experiments/running/storage.py", "study._storage"):
         "Optuna (checked with 4.x) has no public way to fail and requeue another process's RUNNING trial; "
         "its storage's heartbeat callback does it",
-    ("sb3_pcdqn/experiments/storage.py", "trial._trial_id"):
+    ("sb3_pcdqn/experiments/running/storage.py", "trial._trial_id"):
         "the storage calls of that requeue take Optuna's internal trial id, which FrozenTrial keeps private",
     ("benchmarks/train.py", "model._n_updates"):
         "SB3's DQN counts its gradient steps only in the private _n_updates (the benchmark reports them)",

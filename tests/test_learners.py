@@ -1,5 +1,5 @@
 """The learner registry: every learner is one entry, and config validation, the runner, ``evaluate`` and
-the benchmarks all read it (sb3_pcdqn/experiments/learners.py)."""
+the benchmarks all read it (sb3_pcdqn/experiments/schema/learners.py)."""
 
 from __future__ import annotations
 
@@ -19,11 +19,11 @@ from sb3_pcdqn.dqn.pcdqn import PCDQN
 from sb3_pcdqn.dqn.policies import DEFAULT_NET_ARCH
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import ConfigError
-from sb3_pcdqn.experiments.checks import integer
-from sb3_pcdqn.experiments.evaluate import evaluate, load_policy
-from sb3_pcdqn.experiments.grid_file import parse_grid
-from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, DQN_KEYS, LEARNERS, Learner, Scripted, q_chains, register
-from sb3_pcdqn.experiments.runner import run_one
+from sb3_pcdqn.experiments.evaluation.evaluate import evaluate, load_policy
+from sb3_pcdqn.experiments.running.runner import run_one
+from sb3_pcdqn.experiments.schema.checks import integer
+from sb3_pcdqn.experiments.schema.grid_file import parse_grid
+from sb3_pcdqn.experiments.schema.learners import ALGO_SCHEMA, DQN_KEYS, LEARNERS, Learner, Scripted, q_chains, register
 
 TASK: dict[str, Any] = {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20}
 DQN_DEFAULTS = {k: p.default for k, p in inspect.signature(DQN.__init__).parameters.items()}
@@ -97,7 +97,7 @@ def test_the_registry_s_defaults_are_the_algorithms_own() -> None:
 
 def test_the_registry_knows_how_each_learner_packs_and_what_its_network_costs() -> None:
     from sb3_pcdqn.envs.config import MinefieldConfig
-    from sb3_pcdqn.experiments.network_size import network_cost, saved_numbers
+    from sb3_pcdqn.experiments.schema.network_size import network_cost, saved_numbers
 
     task = MinefieldConfig()  # obs_dim 34, 8 actions
     pcdqn, dqn, qr = LEARNERS["pcdqn"], LEARNERS["sb3_dqn"], LEARNERS["qrdqn"]

@@ -29,7 +29,8 @@ def _modules(package: str) -> list[str]:
 
 def test_every_module_of_the_package_and_the_benchmarks_imports() -> None:
     names = _modules("sb3_pcdqn") + _modules("benchmarks")
-    assert {"sb3_pcdqn.__main__", "sb3_pcdqn.grids", "benchmarks.__main__", "sb3_pcdqn.experiments.tune"} <= set(names)
+    assert {"sb3_pcdqn.__main__", "sb3_pcdqn.grids", "benchmarks.__main__",
+            "sb3_pcdqn.experiments.tuning.tune"} <= set(names)
     for name in names:
         importlib.import_module(name)  # a missing dependency is a ModuleNotFoundError naming it
 

@@ -10,7 +10,7 @@ from sb3_pcdqn import PCDQN, make_minefield_vec_env
 from sb3_pcdqn.dqn.packed import PackedPCDQN
 from sb3_pcdqn.dqn.trials import TrialRecorder
 from sb3_pcdqn.errors import DivergenceError
-from sb3_pcdqn.experiments.learners import LEARNERS
+from sb3_pcdqn.experiments.schema.learners import LEARNERS
 
 TASK = dict(size=8, n_agents=2, n_mines=3)
 ALGO = dict(learning_starts=100, batch_size=16, target_update_interval=200, net_arch=[16])
@@ -134,9 +134,9 @@ def test_a_tune_trial_with_packed_seeds_reports_and_prunes_as_one_by_one(tmp_pat
     import optuna
     import yaml
 
-    from sb3_pcdqn.experiments import runner
-    from sb3_pcdqn.experiments import tune as tune_module
-    from sb3_pcdqn.experiments.tune_config import load_tune
+    from sb3_pcdqn.experiments.running import runner
+    from sb3_pcdqn.experiments.tuning import tune as tune_module
+    from sb3_pcdqn.experiments.tuning.tune_config import load_tune
 
     monkeypatch.setattr(runner, "MAX_PACK_SEEDS", pack_size)
     monkeypatch.setattr(tune_module, "MAX_PACK_SEEDS", pack_size)

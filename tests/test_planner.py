@@ -12,8 +12,8 @@ from sb3_pcdqn import make_minefield_vec_env
 from sb3_pcdqn.baselines.planner import MEMBER, UNREACHABLE, Planner, distance_maps
 from sb3_pcdqn.dqn.trials import TrialRecorder
 from sb3_pcdqn.envs.records import outcome_rates
-from sb3_pcdqn.experiments.grid_file import parse_grid
-from sb3_pcdqn.experiments.learners import LEARNERS, Scripted
+from sb3_pcdqn.experiments.schema.grid_file import parse_grid
+from sb3_pcdqn.experiments.schema.learners import LEARNERS, Scripted
 
 N_, NE, E, SE, S, SW, W, NW = range(8)
 

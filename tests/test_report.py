@@ -13,9 +13,9 @@ import pytest
 import yaml
 from matplotlib.figure import Figure
 
-from sb3_pcdqn.experiments import report
-from sb3_pcdqn.experiments.intervals import interval_table, load_runs, read_intervals
-from sb3_pcdqn.experiments.report import has_finished_runs, summary_markdown, summary_table, write_report
+from sb3_pcdqn.experiments.reports import report
+from sb3_pcdqn.experiments.reports.intervals import interval_table, load_runs, read_intervals
+from sb3_pcdqn.experiments.reports.report import has_finished_runs, summary_markdown, summary_table, write_report
 
 HEADER = "trial,world,steps,arrived,hit_mine,collision,timeout,team_return"
 

@@ -11,8 +11,8 @@ import pytest
 import yaml
 from matplotlib.figure import Figure
 
-from sb3_pcdqn.experiments import scaling
-from sb3_pcdqn.experiments.report import write_report
+from sb3_pcdqn.experiments.reports import scaling
+from sb3_pcdqn.experiments.reports.report import write_report
 
 HEADER = "trial,world,steps,arrived,hit_mine,collision,timeout,team_return"
 T_975_1 = 12.706204736174707  # scipy.stats.t.ppf(0.975, 1)

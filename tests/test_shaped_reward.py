@@ -277,7 +277,7 @@ def test_no_failure_earns_more_than_an_arrival_on_the_same_layout(task, shares, 
 
 # ============================================================================ the discount follows the learner's
 def test_a_grid_run_sets_potential_gamma_to_its_learner_s_gamma(tmp_path) -> None:
-    from sb3_pcdqn.experiments.grid_file import load_grid
+    from sb3_pcdqn.experiments.schema.grid_file import load_grid
 
     path = tmp_path / "g.yaml"
     path.write_text(
@@ -295,8 +295,8 @@ def test_a_grid_run_sets_potential_gamma_to_its_learner_s_gamma(tmp_path) -> Non
 
 
 def test_a_searched_gamma_carries_the_shaping_discount() -> None:
-    from sb3_pcdqn.experiments.config import RunSpec, resolve_run
-    from sb3_pcdqn.experiments.tune_config import apply_values
+    from sb3_pcdqn.experiments.schema.config import RunSpec, resolve_run
+    from sb3_pcdqn.experiments.tuning.tune_config import apply_values
 
     task = {"size": 8, "n_agents": 2, "n_mines": 3}
     run = resolve_run(RunSpec("pcdqn", {**task, "reward": "shaped"}, {"gamma": 0.99}, {"trials": 10, "interval": 5}))
@@ -312,7 +312,7 @@ def test_a_searched_gamma_carries_the_shaping_discount() -> None:
 
 def test_a_tune_search_box_must_pass_the_shaped_bounds_at_every_corner(tmp_path) -> None:
     from sb3_pcdqn.errors import ConfigError
-    from sb3_pcdqn.experiments.tune_config import load_tune
+    from sb3_pcdqn.experiments.tuning.tune_config import load_tune
 
     path = tmp_path / "t.yaml"
     base = ("name: t\nenv: {n_agents: 4, size: 16, n_mines: 15, reward: shaped}\n"

@@ -8,9 +8,9 @@ import pytest
 import yaml
 
 from sb3_pcdqn.envs.config import MinefieldConfig
-from sb3_pcdqn.experiments.ceiling import LAYOUT_KNOBS
-from sb3_pcdqn.experiments.grid_file import load_grid
-from sb3_pcdqn.experiments.tune_config import load_tune
+from sb3_pcdqn.experiments.reports.ceiling import LAYOUT_KNOBS
+from sb3_pcdqn.experiments.schema.grid_file import load_grid
+from sb3_pcdqn.experiments.tuning.tune_config import load_tune
 
 GRIDS = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids"
 REPORTS = Path(__file__).resolve().parents[1] / "reports"
@@ -177,7 +177,7 @@ def test_the_shipped_grids_extend_variants_instead_of_copying_them() -> None:
 
 def test_a_variant_extends_another_key_by_key_and_bad_extends_are_one_line() -> None:
     from sb3_pcdqn.errors import ConfigError
-    from sb3_pcdqn.experiments.grid_file import parse_grid
+    from sb3_pcdqn.experiments.schema.grid_file import parse_grid
 
     variants = {"a": {"env": {"n_mines": 4, "sigma": 0.1}, "algo": {"gamma": 0.9, "dueling": False}},
                 "b": {"extends": "a", "env": {"sigma": 0.2}},

@@ -14,8 +14,8 @@ import pytest
 import yaml
 from cli_helpers import CLI, tiny_tune
 
-from sb3_pcdqn.experiments.files import is_temporary
-from sb3_pcdqn.experiments.run_folder import RUN_FILES
+from sb3_pcdqn.experiments.folders.files import is_temporary
+from sb3_pcdqn.experiments.folders.run_folder import RUN_FILES
 
 GRID = {"name": "sig", "env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
         "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},

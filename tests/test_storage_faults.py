@@ -28,9 +28,9 @@ import pytest
 import yaml
 from cli_helpers import CLI, run_cli, tiny_tune
 
-from sb3_pcdqn.experiments import grid as grid_module
-from sb3_pcdqn.experiments.grid import run_grid
-from sb3_pcdqn.experiments.grid_file import parse_grid
+from sb3_pcdqn.experiments.running import grid as grid_module
+from sb3_pcdqn.experiments.running.grid import run_grid
+from sb3_pcdqn.experiments.schema.grid_file import parse_grid
 
 GRID = {"name": "faults", "env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
         "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
@@ -203,7 +203,7 @@ def test_a_run_whose_worker_died_before_its_first_heartbeat_is_queued_again(tmp_
     """A queued run's trial left RUNNING with no heartbeat and no run named (its worker killed between taking it
     and starting it) is never failed as stale: the waiting worker fails it after three heartbeats, queues its
     run again and trains it (it used to wait for it forever)."""
-    from sb3_pcdqn.experiments.storage import storage_for
+    from sb3_pcdqn.experiments.running.storage import storage_for
 
     url = f"sqlite:///{tmp_path / 'shared.db'}"
     runs = parse_grid(GRID).runs()
@@ -326,7 +326,7 @@ def test_tune_that_reaches_its_budget_exits_0_though_a_worker_died(tmp_path) -> 
 def test_a_waiting_tune_worker_stops_when_the_trials_it_waits_for_show_no_progress(tmp_path, monkeypatch) -> None:
     """A trial left RUNNING by a worker killed before its first heartbeat is never failed as stale: a worker
     that waits for it gives up once nothing moves for RUNNING_PATIENCE_S, instead of waiting forever."""
-    from sb3_pcdqn.experiments import tune as tune_module
+    from sb3_pcdqn.experiments.tuning import tune as tune_module
 
     study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", study_name="s")
     study.ask()  # RUNNING, with no heartbeat and no worker

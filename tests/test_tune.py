@@ -1,5 +1,5 @@
 """Optuna tuning through the installed ``sb3-pcdqn tune`` command (README, Command line;
-:mod:`sb3_pcdqn.experiments.tune`).
+:mod:`sb3_pcdqn.experiments.tuning.tune`).
 
 Every test runs the CLI as a user would, in a subprocess whose working folder is a pytest tmp folder,
 on a tiny tune file (8x8 field, 2 agents, 60 training trials: one Optuna trial takes a few seconds).
@@ -304,7 +304,7 @@ def test_bad_storage_url_exits_2_with_one_line_and_writes_nothing(tmp_path: Path
 # ---------------------------------------------------------------------------- SQLite, end to end
 def test_sqlite_tune_end_to_end_outputs_feed_train_and_include(tmp_path: Path) -> None:
     """Default storage: study.db, trials.csv, best.yaml and the PNGs; best.yaml drives train and include:."""
-    from sb3_pcdqn.experiments.grid_file import load_grid
+    from sb3_pcdqn.experiments.schema.grid_file import load_grid
 
     tune = _write_tune(tmp_path / "tiny.yaml", tune={"pruner": "none"})  # every trial trains fully: 3 trials
     out = tmp_path / "out"
@@ -511,8 +511,8 @@ def test_a_study_whose_trials_all_diverge_stops_with_one_line(tmp_path: Path, jo
 
 
 def test_sampler_seed_is_the_files_for_the_first_worker_of_a_new_study_only() -> None:
-    from sb3_pcdqn.experiments.tune import sampler_seed
-    from sb3_pcdqn.experiments.tune_config import load_tune
+    from sb3_pcdqn.experiments.tuning.tune import sampler_seed
+    from sb3_pcdqn.experiments.tuning.tune_config import load_tune
 
     tune = load_tune(Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "grids" / "tune.yaml")
     assert sampler_seed(tune, 0, 0) == tune.seed

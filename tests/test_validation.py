@@ -12,14 +12,14 @@ from pathlib import Path
 
 import pytest
 
-import sb3_pcdqn.experiments.config as config_module
+import sb3_pcdqn.experiments.schema.config as config_module
 from sb3_pcdqn.envs.config import MinefieldConfig, check_knob
 from sb3_pcdqn.envs.placement import check_placement
 from sb3_pcdqn.envs.reward import REWARD_FORMS, PaperReward, ShapedReward, with_learner_gamma
 from sb3_pcdqn.errors import ConfigError, SettingError
-from sb3_pcdqn.experiments.config import AlgoConfig, RunSpec, resolve_run
-from sb3_pcdqn.experiments.grid_file import parse_grid
-from sb3_pcdqn.experiments.learners import check_algo
+from sb3_pcdqn.experiments.schema.config import AlgoConfig, RunSpec, resolve_run
+from sb3_pcdqn.experiments.schema.grid_file import parse_grid
+from sb3_pcdqn.experiments.schema.learners import check_algo
 
 PACKAGE = Path(__file__).resolve().parents[1] / "sb3_pcdqn"
 
@@ -95,7 +95,7 @@ def test_the_learner_schema_raises_setting_errors_too() -> None:
 
 def test_a_grid_file_blames_the_line_of_the_knob_an_error_names(tmp_path) -> None:
     """The resolver's error says which knob; the grid maps it to the line that set it, with no text parsing."""
-    from sb3_pcdqn.experiments.grid_file import load_grid
+    from sb3_pcdqn.experiments.schema.grid_file import load_grid
 
     path = tmp_path / "g.yaml"
     path.write_text("name: g\nenv:\n  n_agents: 2\nvariants:\n  a: {env: {n_targets: 3}}\n")
@@ -129,9 +129,9 @@ def _decides_by_message(tree: ast.AST) -> list[int]:
 
 #: the places that must read an error's text, with the reason: the error is a dependency's, with no field
 MESSAGE_READERS_ALLOWED = {
-    "sb3_pcdqn/experiments/saved_model.py":
+    "sb3_pcdqn/experiments/evaluation/saved_model.py":
         "torch.load(weights_only=True) says why it refused a file only in its UnpicklingError's text",
-    "sb3_pcdqn/experiments/storage.py":
+    "sb3_pcdqn/experiments/running/storage.py":
         "SQLAlchemy wraps the database drivers' errors; a refused password, a full disk or a read-only file is "
         "told apart only by the driver's text (SQLite and psycopg share no code for them)",
 }
@@ -153,9 +153,9 @@ def test_nothing_in_the_package_decides_by_an_error_s_text() -> None:
 def test_validation_builds_no_world_and_no_model(monkeypatch, tmp_path) -> None:
     """A grid file, a tune file and a saved run config are checked in full with worlds and learners unbuildable."""
     from sb3_pcdqn.envs import core
-    from sb3_pcdqn.experiments.learners import Learner
-    from sb3_pcdqn.experiments.saved_model import read_config
-    from sb3_pcdqn.experiments.tune_config import load_tune
+    from sb3_pcdqn.experiments.evaluation.saved_model import read_config
+    from sb3_pcdqn.experiments.schema.learners import Learner
+    from sb3_pcdqn.experiments.tuning.tune_config import load_tune
 
     def refuse(*args, **kwargs):
         raise AssertionError("validation built something")

@@ -26,10 +26,10 @@ from hypothesis import strategies as st
 
 from sb3_pcdqn.envs.core import OUTCOMES
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-from sb3_pcdqn.experiments.config import RunSpec, resolve_run
-from sb3_pcdqn.experiments.evaluate import evaluate
-from sb3_pcdqn.experiments.run_folder import CONFIG_MEMBER
-from sb3_pcdqn.experiments.runner import build_model, save_model
+from sb3_pcdqn.experiments.evaluation.evaluate import evaluate
+from sb3_pcdqn.experiments.folders.run_folder import CONFIG_MEMBER
+from sb3_pcdqn.experiments.running.runner import build_model, save_model
+from sb3_pcdqn.experiments.schema.config import RunSpec, resolve_run
 
 ENV: dict[str, Any] = {"size": 6, "n_agents": 2, "n_mines": 2, "max_steps": 10}
 FUZZ = settings(max_examples=200, derandomize=True, database=None, deadline=timedelta(seconds=5),

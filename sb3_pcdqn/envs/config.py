@@ -36,7 +36,7 @@ MAX_PATH_CELLS = 1 << 25  # deposit="path" keeps every agent's path: n_worlds x 
 # the longest trial: an agent crosses the largest field (256 x 256) in at most 255 moves (Chebyshev
 # distance; turn5 takes a few more to turn), and the shipped grids give 2 x size (grids/scale.yaml: 120
 # steps on 64 x 64, so 512 on 256 x 256); 10000 leaves room for 20 times that, and keeps the time of one
-# trial, and of every evaluation of a saved config (sb3_pcdqn/experiments/evaluate.py), bounded
+# trial, and of every evaluation of a saved config (sb3_pcdqn/experiments/evaluation/evaluate.py), bounded
 MAX_STEPS = 10_000
 ID_ENCODINGS = ("onehot", "scalar")
 DEPOSIT_MODES = ("arrival", "trail", "path")

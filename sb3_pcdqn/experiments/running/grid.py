@@ -44,11 +44,11 @@ from typing import Any
 import yaml
 
 from sb3_pcdqn.errors import ConfigError, SurplusTrial
-from sb3_pcdqn.experiments.config import GridConfig, RunConfig
-from sb3_pcdqn.experiments.files import is_output_error, remove_temporaries, write_atomic
-from sb3_pcdqn.experiments.run_folder import CONFIG_FILE, is_finished
-from sb3_pcdqn.experiments.runner import pack_units, run_one, run_pack
-from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
+from sb3_pcdqn.experiments.folders.files import is_output_error, remove_temporaries, write_atomic
+from sb3_pcdqn.experiments.folders.run_folder import CONFIG_FILE, is_finished
+from sb3_pcdqn.experiments.folders.workers import brief_lock, folder_lock
+from sb3_pcdqn.experiments.running.runner import pack_units, run_one, run_pack
+from sb3_pcdqn.experiments.schema.config import GridConfig, RunConfig
 from sb3_pcdqn.lifeline import spawning_workers
 from sb3_pcdqn.progress import Progress
 
@@ -143,7 +143,7 @@ def run_grid(grid: GridConfig, out_dir: str | Path, jobs: int = 1, progress: boo
         _execute(todo, out, jobs, progress, result, len(runs), training)
         _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
         if report:
-            from sb3_pcdqn.experiments.report import write_report
+            from sb3_pcdqn.experiments.reports.report import write_report
 
             result.report = write_report(out)
     return result
@@ -153,7 +153,7 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
                 command: list[str] | None, report: bool, training: _Training) -> GridResult:
     import optuna
 
-    from sb3_pcdqn.experiments.storage import storage_faults, storage_for
+    from sb3_pcdqn.experiments.running.storage import storage_faults, storage_for
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # a surplus trial is an expected FAIL, not news
     runs = grid.runs()
@@ -179,7 +179,7 @@ def _run_shared(grid: GridConfig, out: Path, storage: str, name: str, progress: 
         with brief_lock(out):
             _write_grid_log(out, command, len(runs), result, time.perf_counter() - t0)
             if report and not result.missing and not result.failed:
-                from sb3_pcdqn.experiments.report import write_report
+                from sb3_pcdqn.experiments.reports.report import write_report
 
                 result.report = write_report(out)
     return result
@@ -239,7 +239,7 @@ def _shared_objective(runs: list[RunConfig], out: Path, training: _Training, res
 
 def _take_queued_runs(study: Any, objective: Any, result: GridResult, bar: Progress) -> None:
     """Run queued trials until a trial takes no run (the queue is empty); a database error is raised."""
-    from sb3_pcdqn.experiments.storage import database_error
+    from sb3_pcdqn.experiments.running.storage import database_error
 
     lost: list[BaseException] = []
 

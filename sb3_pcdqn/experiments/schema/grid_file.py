@@ -51,11 +51,11 @@ from typing import Any
 
 from sb3_pcdqn.envs.config import check_knob
 from sb3_pcdqn.errors import ConfigError, SettingError, short_repr
-from sb3_pcdqn.experiments.checks import is_int
-from sb3_pcdqn.experiments.config import ENV_KNOBS, MAX_SEED, GridConfig, Variant, check_train
-from sb3_pcdqn.experiments.learners import LEARNERS, check_algo
-from sb3_pcdqn.experiments.limits import MAX_RUNS
-from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
+from sb3_pcdqn.experiments.schema.checks import is_int
+from sb3_pcdqn.experiments.schema.config import ENV_KNOBS, MAX_SEED, GridConfig, Variant, check_train
+from sb3_pcdqn.experiments.schema.learners import LEARNERS, check_algo
+from sb3_pcdqn.experiments.schema.limits import MAX_RUNS
+from sb3_pcdqn.experiments.schema.yaml_reader import dotted, line_of, read_yaml
 
 TOP_KEYS = ("name", "include", "env", "algo", "train", "variants", "grid")
 FRAGMENT_KEYS = ("env", "algo", "train")  # what an include or override file may hold

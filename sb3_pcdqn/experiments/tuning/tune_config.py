@@ -30,10 +30,10 @@ from typing import TYPE_CHECKING, Any
 from sb3_pcdqn.envs.config import PAPER_SYMBOLS, MinefieldConfig
 from sb3_pcdqn.envs.reward import discount_follows_learner
 from sb3_pcdqn.errors import ConfigError, SettingError, short_repr
-from sb3_pcdqn.experiments.config import MAX_SEED, GridConfig, RunConfig
-from sb3_pcdqn.experiments.grid_file import MAX_RUNS, merge_fragments, parse_grid
-from sb3_pcdqn.experiments.learners import ALGO_SCHEMA
-from sb3_pcdqn.experiments.yaml_reader import dotted, line_of, read_yaml
+from sb3_pcdqn.experiments.schema.config import MAX_SEED, GridConfig, RunConfig
+from sb3_pcdqn.experiments.schema.grid_file import MAX_RUNS, merge_fragments, parse_grid
+from sb3_pcdqn.experiments.schema.learners import ALGO_SCHEMA
+from sb3_pcdqn.experiments.schema.yaml_reader import dotted, line_of, read_yaml
 
 if TYPE_CHECKING:
     import optuna

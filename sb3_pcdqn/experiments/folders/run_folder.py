@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from sb3_pcdqn.experiments.files import is_temporary
+from sb3_pcdqn.experiments.folders.files import is_temporary
 
 if TYPE_CHECKING:
     from sb3_pcdqn.envs.records import TrialRecord

@@ -53,11 +53,12 @@ import pandas as pd
 from matplotlib.axes import Axes
 from scipy import stats
 
-from sb3_pcdqn.experiments import scaling
-from sb3_pcdqn.experiments.ceiling import PlannerLayouts, planner_layouts, planner_shares
-from sb3_pcdqn.experiments.figures import BAND_LABEL, FONT, agg_figure, save_figure, style_axes
-from sb3_pcdqn.experiments.files import write_atomic
-from sb3_pcdqn.experiments.intervals import (
+from sb3_pcdqn.experiments.folders.files import write_atomic
+from sb3_pcdqn.experiments.folders.run_folder import DONE
+from sb3_pcdqn.experiments.reports import scaling
+from sb3_pcdqn.experiments.reports.ceiling import PlannerLayouts, planner_layouts, planner_shares
+from sb3_pcdqn.experiments.reports.figures import BAND_LABEL, FONT, agg_figure, save_figure, style_axes
+from sb3_pcdqn.experiments.reports.intervals import (
     SUMMARY_COLUMNS,
     by_cell,
     cell_axes,
@@ -67,8 +68,7 @@ from sb3_pcdqn.experiments.intervals import (
     plain,
     read_intervals,
 )
-from sb3_pcdqn.experiments.run_folder import DONE
-from sb3_pcdqn.experiments.stats import CI_LEVEL, iqm, iqm_bootstrap_ci, median_trials
+from sb3_pcdqn.experiments.reports.stats import CI_LEVEL, iqm, iqm_bootstrap_ci, median_trials
 
 __all__ = [
     "has_finished_runs",
@@ -301,7 +301,7 @@ def write_report(out_dir: str | Path, dest: str | Path | None = None, *,
     ``fig8`` (fig8_outcomes.png), ``fig9`` (fig9_accumulated_reward.png), and for a grid with an
     ``env.n_agents`` axis ``scaling`` (scaling.csv) and ``scaling_plot`` (scaling.png), see
     :mod:`.scaling`. Each file is written to a temporary file in its folder and moved into place
-    (:func:`~sb3_pcdqn.experiments.files.write_atomic`), so a reader never sees half a file. CSV
+    (:func:`~sb3_pcdqn.experiments.folders.files.write_atomic`), so a reader never sees half a file. CSV
     floats use :data:`~.intervals.FLOAT_FORMAT` and empty fields for NaN (:func:`~.intervals.csv_text`);
     two reports of the same runs give the same bytes.
 

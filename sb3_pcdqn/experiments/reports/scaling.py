@@ -1,6 +1,6 @@
 """How a grid's results and training cost grow with the number of agents: ``scaling.csv``, ``scaling.png``.
 
-:func:`~sb3_pcdqn.experiments.report.write_report` adds these two files when the grid has an
+:func:`~sb3_pcdqn.experiments.reports.report.write_report` adds these two files when the grid has an
 ``env.n_agents`` axis with more than one value (``grids/scale.yaml``). A *line* is one combination of
 the other cell axes (e.g. ``variant=field32, env.pheromone=True``); its points are its cells, one per
 number of agents.
@@ -36,10 +36,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from sb3_pcdqn.experiments.figures import BAND_LABEL, agg_figure, save_figure, style_axes
-from sb3_pcdqn.experiments.intervals import cell_axes, plain
-from sb3_pcdqn.experiments.run_folder import run_timing
-from sb3_pcdqn.experiments.stats import t_half_width
+from sb3_pcdqn.experiments.folders.run_folder import run_timing
+from sb3_pcdqn.experiments.reports.figures import BAND_LABEL, agg_figure, save_figure, style_axes
+from sb3_pcdqn.experiments.reports.intervals import cell_axes, plain
+from sb3_pcdqn.experiments.reports.stats import t_half_width
 
 AXIS = "env.n_agents"
 SCALING_COLUMNS = ("seeds", "final_success_mean", "final_success_mean_ci_half_width", "wall_time_s",

@@ -11,10 +11,10 @@ A model zip written by the runner is an SB3 zip (``model.save``) with one extra 
 =========  ===========================================================================================
 key        content
 =========  ===========================================================================================
-learner    a learner of :data:`~sb3_pcdqn.experiments.learners.LEARNERS` (``pcdqn``, ``sb3_dqn``, ``qrdqn``)
+learner    a learner of :data:`~sb3_pcdqn.experiments.schema.learners.LEARNERS` (``pcdqn``, ``sb3_dqn``, ``qrdqn``)
 env        the minefield knobs, as given to :func:`sb3_pcdqn.make_minefield_vec_env`
 algo       the learner's kwargs (checked as a grid file's ``algo``); the network is built from the
-           learner's network keys (:meth:`~sb3_pcdqn.experiments.learners.Learner.network_kwargs`:
+           learner's network keys (:meth:`~sb3_pcdqn.experiments.schema.learners.Learner.network_kwargs`:
            ``net_arch`` for all, default ``[256]``; ``dueling`` (default True) and ``dueling_net_arch``
            (default ``[]``), ``distributional`` (default False) and ``n_quantiles`` (default 50) for pcdqn;
            ``n_quantiles`` (default 50) for qrdqn), each also read from
@@ -30,7 +30,7 @@ A zip saved by ``PCDQN.save`` (or SB3's ``save``) records no config: pass it by 
 ``yaml.safe_load`` and ``policy.pth`` by ``torch.load(..., weights_only=True)``. The network is built
 from the config and must take exactly the saved tensors. Pass ``trust=True`` only for zips you made
 yourself: after the same checks it loads through the learner's own ``load``
-(:meth:`~sb3_pcdqn.experiments.learners.Learner.algorithm_class`), which unpickles ``data``.
+(:meth:`~sb3_pcdqn.experiments.schema.learners.Learner.algorithm_class`), which unpickles ``data``.
 
 **Every evaluation is bounded.** Whatever the config says, one evaluation builds and steps at most
 what a real run could have: the env's own bounds (:meth:`sb3_pcdqn.envs.config.MinefieldConfig.validate`:
@@ -73,13 +73,13 @@ from sb3_pcdqn.envs.records import outcome_rates
 from sb3_pcdqn.envs.render import GIF_MAX_FRAMES, trials_gif
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
 from sb3_pcdqn.errors import ConfigError
-from sb3_pcdqn.experiments.files import write_atomic
-from sb3_pcdqn.experiments.learners import LEARNERS, Learner
-from sb3_pcdqn.experiments.limits import MAX_AGENT_STEPS
-from sb3_pcdqn.experiments.network_size import network_cost
-from sb3_pcdqn.experiments.run_folder import trials_csv
-from sb3_pcdqn.experiments.saved_model import POLICY_MEMBER, SavedModel, read_config, read_model
-from sb3_pcdqn.experiments.yaml_reader import flat, show
+from sb3_pcdqn.experiments.evaluation.saved_model import POLICY_MEMBER, SavedModel, read_config, read_model
+from sb3_pcdqn.experiments.folders.files import write_atomic
+from sb3_pcdqn.experiments.folders.run_folder import trials_csv
+from sb3_pcdqn.experiments.schema.learners import LEARNERS, Learner
+from sb3_pcdqn.experiments.schema.limits import MAX_AGENT_STEPS
+from sb3_pcdqn.experiments.schema.network_size import network_cost
+from sb3_pcdqn.experiments.schema.yaml_reader import flat, show
 from sb3_pcdqn.rollouts import run_trials
 
 MAX_CELLS = 1 << 24
@@ -138,7 +138,7 @@ def _check_input_size(state: Mapping[str, th.Tensor], task: MinefieldConfig, zip
 def _family(state: Mapping[str, th.Tensor]) -> tuple[str | None, str] | None:
     """Which kind of network the saved weights are of, from their names: (learner, description), or None.
 
-    The learners' own (:attr:`~sb3_pcdqn.experiments.learners.Learner.weights`), in registry order, then
+    The learners' own (:attr:`~sb3_pcdqn.experiments.schema.learners.Learner.weights`), in registry order, then
     networks of other kinds."""
     families: list[tuple[str, str | None, str]] = [
         (learner.weights, name, learner.description) for name, learner in LEARNERS.items()
@@ -311,7 +311,7 @@ def load_policy(zip_path: str | os.PathLike[str], env: Any, trust: bool = False,
     :param trust: False (default): build the network from the YAML config and read only the tensors of
         ``policy.pth`` (``torch.load(weights_only=True)``); nothing in the zip is unpickled, so a
         crafted zip cannot run code. True: after the same checks, load through the learner's own
-        ``load`` (its :meth:`~sb3_pcdqn.experiments.learners.Learner.algorithm_class`: ``PCDQN``,
+        ``load`` (its :meth:`~sb3_pcdqn.experiments.schema.learners.Learner.algorithm_class`: ``PCDQN``,
         ``sb3_pcdqn.baselines.TrialDQN``, ``sb3_pcdqn.baselines.TrialQRDQN``, subclasses of SB3's ``DQN``
         and sb3-contrib's ``QRDQN``), which **unpickles the zip's ``data`` member and can run arbitrary
         code**: only for zips from a trusted source.

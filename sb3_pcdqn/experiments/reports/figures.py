@@ -2,7 +2,7 @@
 
 A figure is drawn on matplotlib's Agg canvas outside pyplot (:func:`agg_figure`): no global state
 and no display, so plots can be drawn from any thread or process. :func:`save_figure` renders it as
-PNG in memory and writes the file atomically (:func:`~sb3_pcdqn.experiments.files.write_atomic`), so
+PNG in memory and writes the file atomically (:func:`~sb3_pcdqn.experiments.folders.files.write_atomic`), so
 a reader never sees half an image; the same figure gives the same bytes.
 """
 
@@ -16,7 +16,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from sb3_pcdqn.experiments.files import write_atomic
+from sb3_pcdqn.experiments.folders.files import write_atomic
 
 __all__ = ["FONT", "BAND_LABEL", "agg_figure", "style_axes", "save_figure"]
 

@@ -9,7 +9,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from sb3_pcdqn.envs.config import MinefieldConfig
-from sb3_pcdqn.experiments.learners import Learner
+from sb3_pcdqn.experiments.schema.learners import Learner
 
 
 def saved_numbers(learner: Learner, task: MinefieldConfig, kwargs: Mapping[str, Any]) -> int:

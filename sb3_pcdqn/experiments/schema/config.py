@@ -25,9 +25,9 @@ from sb3_pcdqn.envs.config import MinefieldConfig, check_n_worlds
 from sb3_pcdqn.envs.placement import check_placement
 from sb3_pcdqn.envs.reward import with_learner_gamma
 from sb3_pcdqn.errors import ConfigError, SettingError, short_repr
-from sb3_pcdqn.experiments.checks import Check, integer
-from sb3_pcdqn.experiments.learners import ALGO_SCHEMA, LEARNERS, Learner, check_algo
-from sb3_pcdqn.experiments.yaml_reader import dotted, line_of
+from sb3_pcdqn.experiments.schema.checks import Check, integer
+from sb3_pcdqn.experiments.schema.learners import ALGO_SCHEMA, LEARNERS, Learner, check_algo
+from sb3_pcdqn.experiments.schema.yaml_reader import dotted, line_of
 
 ENV_KNOBS = tuple(f.name for f in dataclasses.fields(MinefieldConfig))
 MAX_SEED = 2**32 - 1  # numpy's and SB3's seeding take at most 32 bits

@@ -48,8 +48,8 @@ import numpy as np
 import pandas as pd
 
 from sb3_pcdqn.envs.records import RATE_COLUMNS
-from sb3_pcdqn.experiments.intervals import cell_axes
-from sb3_pcdqn.experiments.stats import bootstrap_diff_ci, mann_whitney_p, t_interval
+from sb3_pcdqn.experiments.reports.intervals import cell_axes
+from sb3_pcdqn.experiments.reports.stats import bootstrap_diff_ci, mann_whitney_p, t_interval
 
 COMPARE_COLUMNS = ("cell", "seeds", "final_success_mean", "final_success_mean_ci_low", "final_success_mean_ci_high",
                    "diff_mean", "diff_mean_ci_low", "diff_mean_ci_high", "p_value", "late_success", "late_std",

@@ -23,8 +23,8 @@ heartbeat beats every ``heartbeat_s`` seconds and goes stale after three missed 
 reached its budget writes its outputs even if a local worker process died on the way (a note says
 so); a server lost on the way is one :class:`~sb3_pcdqn.errors.StorageError` line. With the
 embedded storage (no ``storage`` given) one tune process at a time works on the output folder (the
-lock of :func:`~sb3_pcdqn.experiments.workers.folder_lock`), so trials it finds RUNNING were left by
-a killed process: :func:`~sb3_pcdqn.experiments.storage.retry_orphans` fails and queues them again at
+lock of :func:`~sb3_pcdqn.experiments.folders.workers.folder_lock`), so trials it finds RUNNING were left by
+a killed process: :func:`~sb3_pcdqn.experiments.running.storage.retry_orphans` fails and queues them again at
 once. Worker processes die with the tune process; a worker's error reaches the caller as one line
 (:class:`~sb3_pcdqn.errors.TuneError`).
 The pruner waits for the first half of the first seed's intervals before it prunes. A trial whose
@@ -52,13 +52,13 @@ import optuna
 from sb3_pcdqn.dqn.trials import TrialRecorder
 from sb3_pcdqn.envs.records import finished_trials, outcome_rates
 from sb3_pcdqn.errors import ConfigError, DivergenceError, PCDQNError, SurplusTrial, TuneError
-from sb3_pcdqn.experiments.files import remove_temporaries
-from sb3_pcdqn.experiments.grid_file import MAX_RUNS
-from sb3_pcdqn.experiments.runner import MAX_PACK_SEEDS, build_model, build_pack, pack_key
-from sb3_pcdqn.experiments.storage import retry_orphans, storage_faults, storage_for
-from sb3_pcdqn.experiments.tune_config import TuneConfig, apply_values, load_tune
-from sb3_pcdqn.experiments.tune_report import write_outputs
-from sb3_pcdqn.experiments.workers import brief_lock, folder_lock
+from sb3_pcdqn.experiments.folders.files import remove_temporaries
+from sb3_pcdqn.experiments.folders.workers import brief_lock, folder_lock
+from sb3_pcdqn.experiments.running.runner import MAX_PACK_SEEDS, build_model, build_pack, pack_key
+from sb3_pcdqn.experiments.running.storage import retry_orphans, storage_faults, storage_for
+from sb3_pcdqn.experiments.schema.grid_file import MAX_RUNS
+from sb3_pcdqn.experiments.tuning.tune_config import TuneConfig, apply_values, load_tune
+from sb3_pcdqn.experiments.tuning.tune_report import write_outputs
 from sb3_pcdqn.lifeline import spawning_workers
 
 MAX_DIVERGED = 10  # a worker gives up once the study holds max(this, 2 x budget) diverged trials

@@ -39,7 +39,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_pcdqn.dqn.policies import DEFAULT_NET_ARCH
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.errors import SettingError, short_repr
-from sb3_pcdqn.experiments.checks import Check, boolean, integer, layers, real
+from sb3_pcdqn.experiments.schema.checks import Check, boolean, integer, layers, real
 
 #: the keyword arguments of SB3's ``DQN`` that every learner here takes (checks of a grid file's values)
 DQN_KEYS: dict[str, Check] = {
@@ -125,7 +125,7 @@ class Learner(Method):
     :param weights: a regular expression every tensor name of its saved ``policy.pth`` matches.
     :param pack: ``"module:Class"`` of the algorithm that trains several seeds of one config together in one
         process, bit for bit as each trains alone (:class:`~sb3_pcdqn.dqn.packed.PackedPCDQN`; built by
-        :func:`~sb3_pcdqn.experiments.runner.build_pack`), or None: its runs train one by one.
+        :func:`~sb3_pcdqn.experiments.running.runner.build_pack`), or None: its runs train one by one.
     """
 
     policy: str

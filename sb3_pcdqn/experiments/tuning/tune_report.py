@@ -17,8 +17,8 @@ from typing import Any
 import optuna
 import yaml
 
-from sb3_pcdqn.experiments.files import write_atomic
-from sb3_pcdqn.experiments.storage import hide_password
+from sb3_pcdqn.experiments.folders.files import write_atomic
+from sb3_pcdqn.experiments.running.storage import hide_password
 
 
 def write_outputs(study: optuna.Study, out: Path, url: str) -> dict[str, Any]:
@@ -91,7 +91,7 @@ def _save_plot(figure: Any, path: Path) -> Path:
     """One of optuna's pyplot figures at 6.4 x 4 inches, written as PNG (:func:`~.figures.save_figure`), then closed."""
     import matplotlib.pyplot as plt
 
-    from sb3_pcdqn.experiments.figures import save_figure
+    from sb3_pcdqn.experiments.reports.figures import save_figure
 
     figure.set_size_inches(6.4, 4.0)
     figure.tight_layout()

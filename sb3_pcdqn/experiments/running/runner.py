@@ -30,10 +30,10 @@ from sb3_pcdqn.dqn.trials import LearnProgress, TrialRecorder
 from sb3_pcdqn.envs.records import TrialRecord, outcome_rates
 from sb3_pcdqn.envs.vec_env import MinefieldVecEnv
 from sb3_pcdqn.errors import DivergenceError
-from sb3_pcdqn.experiments.config import RunConfig
-from sb3_pcdqn.experiments.files import is_output_error, write_atomic
-from sb3_pcdqn.experiments.learners import LEARNERS, Learner
-from sb3_pcdqn.experiments.run_folder import CONFIG_FILE, CONFIG_MEMBER, DONE, check_run_folder, trials_csv
+from sb3_pcdqn.experiments.folders.files import is_output_error, write_atomic
+from sb3_pcdqn.experiments.folders.run_folder import CONFIG_FILE, CONFIG_MEMBER, DONE, check_run_folder, trials_csv
+from sb3_pcdqn.experiments.schema.config import RunConfig
+from sb3_pcdqn.experiments.schema.learners import LEARNERS, Learner
 
 MAX_PACK_SEEDS = 16
 """Most seeds one pack trains together (:func:`run_pack`); more seeds of one cell make more packs. Past ten

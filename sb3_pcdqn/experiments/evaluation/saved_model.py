@@ -6,7 +6,7 @@ a zip without it takes ``config.yaml`` beside it (the run folder's). A zip saved
 SB3's ``save``) records neither: its config is given by path (``config=``, ``sb3-pcdqn evaluate
 --config FILE``), either a run config (a run folder's ``config.yaml``: it holds ``learner``,
 ``run_id``, ``cell`` or ``seed``) or a grid file (any other mapping, read by
-:func:`~sb3_pcdqn.experiments.grid_file.load_grid`), whose ``variant`` (default: the file's first)
+:func:`~sb3_pcdqn.experiments.schema.grid_file.load_grid`), whose ``variant`` (default: the file's first)
 must name exactly one cell (its runs differ in ``seed`` only); that cell's run is the config. A grid
 naming more than :data:`MAX_GRID_RUNS` runs is refused before it is expanded. **A config given by
 path wins over the zip's own member**, which is then never opened. Every config is read at most
@@ -44,12 +44,12 @@ import torch as th
 
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.errors import ConfigError, SettingError
-from sb3_pcdqn.experiments.config import RunConfig, RunSpec, resolve_run
-from sb3_pcdqn.experiments.grid_file import MAX_RUNS, TOP_KEYS, count_runs, load_grid, runs_text
-from sb3_pcdqn.experiments.learners import LEARNERS, Learner, check_algo
-from sb3_pcdqn.experiments.network_size import saved_numbers
-from sb3_pcdqn.experiments.run_folder import CONFIG_FILE, CONFIG_MEMBER
-from sb3_pcdqn.experiments.yaml_reader import dotted, flat, parse_yaml, read_config_bytes, show, size_text
+from sb3_pcdqn.experiments.folders.run_folder import CONFIG_FILE, CONFIG_MEMBER
+from sb3_pcdqn.experiments.schema.config import RunConfig, RunSpec, resolve_run
+from sb3_pcdqn.experiments.schema.grid_file import MAX_RUNS, TOP_KEYS, count_runs, load_grid, runs_text
+from sb3_pcdqn.experiments.schema.learners import LEARNERS, Learner, check_algo
+from sb3_pcdqn.experiments.schema.network_size import saved_numbers
+from sb3_pcdqn.experiments.schema.yaml_reader import dotted, flat, parse_yaml, read_config_bytes, show, size_text
 
 FALLBACK_CONFIG = CONFIG_FILE
 """The run folder's config, read when the zip has no ``CONFIG_MEMBER`` (``sb3_pcdqn.yaml``)."""
@@ -197,7 +197,7 @@ def _own_config(archive: zipfile.ZipFile, zip_path: Path) -> tuple[Any, str]:
             f"{FALLBACK_CONFIG} beside it; a zip saved by plain model.save() (or PCDQN.save()) does not record "
             f"the environment it was trained on: pass the config with --config FILE (config= in Python: the run's "
             f"{FALLBACK_CONFIG} or a grid file), put the run's {FALLBACK_CONFIG} beside it, or save with "
-            "sb3_pcdqn.experiments.runner.save_model"
+            "sb3_pcdqn.experiments.running.runner.save_model"
         )
     return parse_yaml(read_config_bytes(fallback, MAX_CONFIG_BYTES), str(fallback)), str(fallback)
 

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from sb3_pcdqn.experiments.run_folder import Run, done_folders, read_run
+from sb3_pcdqn.experiments.folders.run_folder import Run, done_folders, read_run
 
 __all__ = [
     "RATES",
@@ -48,7 +48,7 @@ INTERVAL_COLUMNS = ("interval", "trial_start", "trial_end", *RATES, "mean_team_r
 SUMMARY_COLUMNS = ("seeds", "trials_to_90", "seeds_at_90", "final_success_iqm", "final_success_iqm_ci_low",
                    "final_success_iqm_ci_high", "final_hit_mine", "final_collision", "final_timeout",
                    "final_team_return", "final_success_vs_planner")
-"""Columns of the summary table (:func:`~sb3_pcdqn.experiments.report.summary_table`) after the cell axes.
+"""Columns of the summary table (:func:`~sb3_pcdqn.experiments.reports.report.summary_table`) after the cell axes.
 
 Defined here because no cell axis may take one of these names (nor an interval column's): the
 summary puts the cell axes beside them."""

@@ -1,0 +1,1 @@
+"""Evaluating a saved policy zip: reading it safely (nothing unpickled) and playing it greedily."""

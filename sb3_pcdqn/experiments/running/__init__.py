@@ -1,0 +1,1 @@
+"""Running a grid: one run or a pack of seeds into its folder, over processes or a shared storage."""

@@ -1,0 +1,1 @@
+"""The config schema: checks, the learner registry, the typed run and its resolver, grid files, safe YAML."""

@@ -1,0 +1,1 @@
+"""Tuning: tune files, the Optuna study over processes or a shared storage, and its outputs."""
