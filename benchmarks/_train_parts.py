@@ -28,7 +28,7 @@ def packed_case(task: dict[str, Any], algo: dict[str, Any], trials: int, repeats
     import sb3_pcdqn
     from benchmarks._common import alternate
     from sb3_pcdqn.dqn.packed import PackedPCDQN
-    from sb3_pcdqn.experiments.learners import LEARNERS
+    from sb3_pcdqn.experiments.schema.learners import LEARNERS
 
     def build(seed: int) -> Any:
         env = sb3_pcdqn.make_minefield_vec_env(n_worlds=1, seed=seed, **task)
@@ -80,7 +80,7 @@ def step_breakdown(task: dict[str, Any], algo: dict[str, Any], warm_timesteps: i
     import torch as th
 
     import sb3_pcdqn
-    from sb3_pcdqn.experiments.learners import LEARNERS
+    from sb3_pcdqn.experiments.schema.learners import LEARNERS
 
     env = sb3_pcdqn.make_minefield_vec_env(n_worlds=1, seed=0, **task)
     model: Any = LEARNERS["pcdqn"].build(algo, env, 0, device="cpu")
@@ -156,7 +156,7 @@ def packed_step_floor(task: dict[str, Any], algo: dict[str, Any], seeds: int, re
 
     import sb3_pcdqn
     from sb3_pcdqn.dqn.engine import Engine
-    from sb3_pcdqn.experiments.learners import LEARNERS
+    from sb3_pcdqn.experiments.schema.learners import LEARNERS
 
     models = []
     for seed in range(seeds):

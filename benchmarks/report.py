@@ -10,7 +10,7 @@ writes:
   targets, a note for every target missed, and each benchmark's tables;
 - the same path with suffix ``.json``: the command, date, commit, machine and every benchmark's JSON.
 
-Both are written atomically (``sb3_pcdqn.experiments.files.write_atomic``: a temporary file in the
+Both are written atomically (``sb3_pcdqn.experiments.folders.files.write_atomic``: a temporary file in the
 same folder, then a rename). ``--quick`` runs every benchmark with its declared quick options, tiny
 timings and budgets (seconds in all): for testing the report, not for its figures.
 
@@ -37,7 +37,7 @@ from typing import Any
 
 from benchmarks.__main__ import BENCHMARKS
 from benchmarks._common import Declaration, Target, machine_info, markdown_table
-from sb3_pcdqn.experiments.files import write_atomic
+from sb3_pcdqn.experiments.folders.files import write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = "reports/benchmarks.md"

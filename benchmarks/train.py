@@ -52,7 +52,7 @@ DISTRIBUTIONS = ("sb3-pcdqn", "stable-baselines3", "torch", "numpy", "gymnasium"
 def shared_settings() -> dict[str, Any]:
     """PCDQN's default training settings that SB3's DQN also takes (name -> PCDQN's default): the registry's
     defaults of the ``sb3_dqn`` baseline, less the network (``net_arch`` goes to the policy)."""
-    from sb3_pcdqn.experiments.learners import LEARNERS
+    from sb3_pcdqn.experiments.schema.learners import LEARNERS
 
     return {key: value for key, value in LEARNERS["sb3_dqn"].defaults.items() if key != "net_arch"}
 
@@ -88,7 +88,7 @@ def learners(settings: dict[str, Any], ablation: bool) -> list[Learner]:
     """PCDQN (flags on), SB3's DQN, and with ``ablation`` PCDQN with every flag off."""
     from stable_baselines3 import DQN
 
-    from sb3_pcdqn.experiments.learners import LEARNERS
+    from sb3_pcdqn.experiments.schema.learners import LEARNERS
 
     def pcdqn(flags: dict[str, Any]) -> Callable[[Any], Any]:  # the learner registry's pcdqn, as grids build it
         algo = {**settings, **flags, "net_arch": list(NET_ARCH)}

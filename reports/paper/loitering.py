@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-from sb3_pcdqn.experiments.evaluate import load_policy, read_run_config
+from sb3_pcdqn.experiments.evaluation.evaluate import load_policy, read_run_config
 
 
 def main(paths: list[str]) -> None:

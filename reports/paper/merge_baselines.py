@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from sb3_pcdqn.experiments.intervals import FLOAT_FORMAT, read_intervals
+from sb3_pcdqn.experiments.reports.intervals import FLOAT_FORMAT, read_intervals
 
 HERE = Path(__file__).resolve().parent
 

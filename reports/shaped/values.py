@@ -17,7 +17,7 @@ import numpy as np
 import torch as th
 
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-from sb3_pcdqn.experiments.evaluate import load_policy, read_run_config
+from sb3_pcdqn.experiments.evaluation.evaluate import load_policy, read_run_config
 
 TRIALS, SEED = 50, 321
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from sb3_pcdqn.envs.core import DX, DY
 from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
-from sb3_pcdqn.experiments.evaluate import load_policy, read_run_config
+from sb3_pcdqn.experiments.evaluation.evaluate import load_policy, read_run_config
 
 TRIALS = 400
 SEED = 1000
