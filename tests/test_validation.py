@@ -259,3 +259,13 @@ def test_the_reward_form_is_read_in_few_places_outside_its_object() -> None:
     assert consulted == {"envs/config.py:validate", "envs/core.py:__init__", "envs/sim.py:step"}, consulted
     lookups = [p for p in PACKAGE.rglob("*.py") if "REWARD_FORMS[" in p.read_text(encoding="utf-8")]
     assert [p.relative_to(PACKAGE).as_posix() for p in lookups] == ["envs/config.py"]
+
+
+def test_a_knob_is_judged_with_the_run_s_other_knobs_not_the_defaults() -> None:
+    """``n_targets: 5`` at the top is fine when the variant sets ``n_agents: 8``; it was refused against the
+    default ``n_agents`` (4) when each section was checked on its own."""
+    grid = parse_grid({"name": "g", "env": {"n_targets": 5}, "variants": {"v": {"env": {"n_agents": 8}}}})
+    assert (grid.runs()[0].env.n_targets, grid.runs()[0].env.n_agents) == (5, 8)
+    with pytest.raises(ConfigError) as info:
+        parse_grid({"name": "g", "env": {"n_targets": 5}})
+    assert info.value.key == "env.n_targets" and "1..n_agents (here 1..4), got 5" in str(info.value)
