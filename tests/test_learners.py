@@ -152,7 +152,7 @@ def _grid(learner: str, **algo: Any) -> dict[str, Any]:
 def test_a_registered_learner_is_validated_trained_and_evaluated(tiny_dqn: Learner, tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="does not apply to learner 'tiny_dqn'"):
         parse_grid({**_grid("tiny_dqn"), "variants": {"v": {"learner": "tiny_dqn", "algo": {"dueling": True}}}})
-    with pytest.raises(ConfigError, match="must be one of pcdqn, sb3_dqn, qrdqn, planner, tiny_dqn"):
+    with pytest.raises(ConfigError, match="must be one of pcdqn, sb3_dqn, qrdqn, planner, scripted, tiny_dqn"):
         parse_grid(_grid("tiny"))
     run = parse_grid(_grid("tiny_dqn")).runs()[0]
     assert run.learner == "tiny_dqn" and run.algo["net_arch"] == [32]  # its own default trunk

@@ -19,7 +19,9 @@ from sb3_pcdqn.experiments.folders.run_folder import RUN_FILES
 
 GRID = {"name": "sig", "env": {"size": 8, "n_agents": 2, "n_mines": 3, "max_steps": 20},
         "algo": {"learning_starts": 200, "buffer_size": 5000, "batch_size": 32},
-        "train": {"trials": 400, "interval": 20, "n_worlds": 2}, "grid": {"seed": [0, 1, 2, 3]}}
+        # runs long enough (seconds each) that the signal, sent 1 s into the first, finds the grid running even
+        # on a loaded machine; a signal stops them at once, so the length costs nothing
+        "train": {"trials": 4000, "interval": 20, "n_worlds": 2}, "grid": {"seed": [0, 1, 2, 3]}}
 CASES = {  # name: (command after the config, signal, to the whole group)
     "grid_jobs_2_sigterm": (["--jobs", "2", "--no-pack"], signal.SIGTERM, False),
     "grid_jobs_2_ctrl_c": (["--jobs", "2", "--no-pack"], signal.SIGINT, True),

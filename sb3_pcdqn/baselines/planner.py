@@ -25,16 +25,11 @@ only what it is (``planner.json``); ``evaluate`` refuses it.
 
 from __future__ import annotations
 
-import io
-import json
-import zipfile
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.logger import Logger, configure
 
+from sb3_pcdqn.baselines.fixed import FixedRule
 from sb3_pcdqn.envs.core import DX, DY, MinefieldCore
 from sb3_pcdqn.envs.vec_env import MinefieldVecEnv
 
@@ -82,7 +77,7 @@ def distance_maps(core: MinefieldCore, world: int) -> np.ndarray:
     return out
 
 
-class Planner:
+class Planner(FixedRule):
     """The planner baseline on a :class:`MinefieldVecEnv` (module docstring); built as a learner is.
 
     :param policy: ignored (the registry passes ``"MlpPolicy"``).
@@ -90,39 +85,18 @@ class Planner:
     :param seed: recorded; the planner draws nothing (the env's seed decides the layouts).
     """
 
-    def __init__(self, policy: Any, env: MinefieldVecEnv, seed: int | None = None, device: str = "cpu",
-                 policy_kwargs: dict[str, Any] | None = None, tensorboard_log: str | None = None,
-                 verbose: int = 0) -> None:
-        if not isinstance(env, MinefieldVecEnv):
-            raise TypeError(f"the planner plays a MinefieldVecEnv, got {type(env).__name__}")
-        del policy, policy_kwargs, tensorboard_log
-        self.env, self.seed, self.verbose = env, seed, verbose
-        self.device = "cpu"
-        self.num_timesteps = 0
-        self.trials_done = 0
-        self._total_trials: int | None = None
+    name = "planner"
+    member = MEMBER
+    note = "a planner baseline: no network, nothing learned"
+
+    def __init__(self, policy: Any, env: MinefieldVecEnv, **kwargs: Any) -> None:
+        super().__init__(policy, env, **kwargs)
         self._maps: dict[int, np.ndarray] = {}
         self._trial_of: dict[int, int] = {}
-        self._logger: Logger = configure(folder=None, format_strings=[])
 
-    # ------------------------------------------------------------------ what callbacks read
-    @property
-    def total_trials(self) -> int | None:
-        """The value of ``trials_done`` at which the current (or last) ``learn`` stops."""
-        return self._total_trials
-
-    def get_env(self) -> MinefieldVecEnv:
-        return self.env
-
-    @property
-    def logger(self) -> Logger:
-        return self._logger
-
-    # ------------------------------------------------------------------ playing
-    def predict(self, observation: Any = None, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, None]:
-        """The planned action of every slot of the env (the observation is not read)."""
-        return self.actions(), None
+    def act(self, observation: np.ndarray | None = None) -> np.ndarray:
+        """The planned action of every slot (the observation is not read: the planner reads the world)."""
+        return self.actions()
 
     def actions(self) -> np.ndarray:
         """One action per slot (K * N): the plan of this step for every world."""
@@ -170,33 +144,3 @@ class Planner:
             out[k] = chosen[0]
             reserved.add(chosen[1])
         return out
-
-    def learn(self, total_trials: int, callback: BaseCallback | list[BaseCallback] | None = None,
-              tb_log_name: str = "planner", progress_bar: bool = False) -> Planner:
-        """Play ``total_trials`` trials (counted as a learner counts them: world-episodes that ended),
-        calling ``callback`` as SB3's ``learn`` does (``locals["infos"]`` after every step)."""
-        del tb_log_name, progress_bar
-        callbacks = callback if isinstance(callback, list) else [callback] if callback is not None else []
-        listener = CallbackList(callbacks)
-        self._total_trials = self.trials_done + int(total_trials)
-        listener.init_callback(self)  # type: ignore[arg-type]  # the attributes callbacks read are here
-        self.env.reset()
-        listener.on_training_start({"total_timesteps": None}, {})
-        from sb3_pcdqn.envs.records import finished_trials
-
-        while self.trials_done < self._total_trials:
-            _, _, dones, infos = self.env.step(self.actions())
-            self.num_timesteps += self.env.num_envs
-            listener.update_locals({"infos": infos, "dones": dones})
-            if not listener.on_step():
-                break
-            self.trials_done += len(finished_trials(infos))
-        listener.on_training_end()
-        return self
-
-    # ------------------------------------------------------------------ saving
-    def save(self, path: str | Path | io.BufferedIOBase) -> None:
-        """A zip with ``planner.json`` only: the planner has no parameters to save."""
-        data = {"learner": "planner", "network": None, "note": "a planner baseline: no network, nothing learned"}
-        with zipfile.ZipFile(path, "w") as archive:
-            archive.writestr(MEMBER, json.dumps(data, indent=2) + "\n")

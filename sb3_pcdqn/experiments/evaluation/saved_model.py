@@ -53,6 +53,8 @@ from sb3_pcdqn.experiments.schema.yaml_reader import dotted, flat, parse_yaml, r
 
 FALLBACK_CONFIG = CONFIG_FILE
 """The run folder's config, read when the zip has no ``CONFIG_MEMBER`` (``sb3_pcdqn.yaml``)."""
+FIXED_RULE_MEMBERS = {"planner.json": "planner", "scripted.json": "scripted"}
+"""The member a fixed-rule baseline's zip holds instead of a network (``sb3_pcdqn/baselines/fixed.py``)."""
 POLICY_MEMBER = "policy.pth"
 """The zip member holding the policy's state dict (online and target networks)."""
 MAX_CONFIG_BYTES = 1 << 18
@@ -141,9 +143,11 @@ def _check_policy_member(archive: zipfile.ZipFile, zip_path: Path) -> None:
         if start > 0:  # zipfile found a zip inside the file, e.g. the torch archive of a truncated model
             raise ValueError(f"{zip_path}: not a zip file, or a corrupted one (the only zip directory found "
                              f"is of a zip starting at byte {start}: the file is truncated or damaged)")
-        if "planner.json" in names:
-            raise ValueError(f"{zip_path}: the model.zip of the planner baseline, which has no network (it learns "
-                             "nothing): there is nothing to evaluate; its run folder's trials.csv is its result")
+        for member, baseline in FIXED_RULE_MEMBERS.items():
+            if member in names:
+                raise ValueError(f"{zip_path}: the model.zip of the {baseline} baseline, which has no network (it "
+                                 "learns nothing): there is nothing to evaluate; its run folder's trials.csv is its "
+                                 "result")
         raise ValueError(f"{zip_path}: not an SB3 model zip (no {POLICY_MEMBER!r} member; members: "
                          f"{_members(names)})")
 

@@ -11,8 +11,9 @@ A grid's ``learner:`` names an entry of :data:`LEARNERS`, of one of two kinds:
   the network alone for ``evaluate``); :meth:`Learner.algorithm_class` (``--trust`` loads through its
   ``load``) and :attr:`Learner.weights` (a pattern every tensor name of its saved ``policy.pth``
   matches, to tell the user which learner a zip's weights belong to);
-- a :class:`Scripted` baseline acts by a fixed rule (the ``planner`` ceiling): it takes no ``algo``
-  keys of a network, learns nothing, saves no parameters and never packs; ``evaluate`` refuses it.
+- a :class:`Scripted` baseline acts by a fixed rule: the ``planner`` (the whole field: what the task
+  allows) and ``scripted`` (each agent's own observation: what a learner's inputs allow). It takes no
+  ``algo`` keys, learns nothing, saves no parameters and never packs; ``evaluate`` refuses it.
 
 Adding one is adding an entry to :data:`LEARNERS` (or, from a plugin, one call of :func:`register`).
 Classes are named as ``"module:attribute"`` and imported on first use, so that validating a config
@@ -266,6 +267,11 @@ LEARNERS: dict[str, Method] = {
             name="planner",
             algorithm="sb3_pcdqn.baselines.planner:Planner",
             description="the planner baseline (no network)",
+        ),
+        Scripted(
+            name="scripted",
+            algorithm="sb3_pcdqn.baselines.scripted:ScriptedPolicy",
+            description="the scripted baseline (a fixed rule of each agent's own observation; no network)",
         ),
     )
 }

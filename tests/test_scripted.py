@@ -1,0 +1,144 @@
+"""The scripted baseline: a fixed rule of each agent's own current observation row, and nothing else.
+
+Hand-made rows check each part of the rule (docs/baselines.md); property tests check that the actions are a
+function of the rows alone (the same row gives the same action in any batch, any world, with no simulator
+at hand); a short run checks it plays a grid as a learner does and is strong on the paper's task.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sb3_pcdqn.baselines.scripted import ScriptedPolicy
+from sb3_pcdqn.baselines.scripted_policy import ObservationLayout, scripted_actions
+from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.envs.vec_env import make_minefield_vec_env
+from sb3_pcdqn.experiments.schema.grid_file import parse_grid
+from sb3_pcdqn.experiments.schema.learners import LEARNERS, Scripted
+
+N, E, S, W = 0, 2, 4, 6
+CONFIG = MinefieldConfig(pheromone=False)  # the paper's task: 4 agents, 16 x 16, one-hot ids
+LAYOUT = ObservationLayout.of(CONFIG)
+
+
+def _row(target=(0, 0), obstacles=(), agents=(), last=None, agent_id=0, attractor=None) -> np.ndarray:
+    """An observation row: ``target`` (dx, dy) in cells, ``obstacles``/``agents`` as {ray: distance}."""
+    row = np.zeros(CONFIG.obs_dim, dtype=np.float32)
+    for ray, r in dict(obstacles).items():
+        row[ray] = 1.0 / r
+    for ray, r in dict(agents).items():
+        row[8 + ray] = 1.0 / r
+    row[16:18] = np.array(target) / (CONFIG.size - 1)
+    if attractor is not None:
+        row[18:20] = np.array(attractor) / CONFIG.sense_range
+        row[20:22] = 0.5, 1.0
+    if last is not None:
+        row[22 + last] = 1.0
+    row[30 + agent_id] = 1.0
+    return row
+
+
+def _act(*rows: np.ndarray) -> list[int]:
+    return scripted_actions(np.stack(rows), LAYOUT).tolist()
+
+
+def test_it_heads_for_its_target_and_around_a_mine() -> None:
+    assert _act(_row(target=(0, 5))) == [N]
+    assert _act(_row(target=(3, 3))) == [1]  # NE
+    assert _act(_row(target=(-4, 0))) == [W]
+    # a mine on the next cell north: the two diagonals are as near; clockwise of the goal wins (NE)
+    assert _act(_row(target=(0, 5), obstacles={N: 1})) == [1]
+    assert _act(_row(target=(0, 5), obstacles={N: 1, 1: 1})) == [7]  # NW
+    assert _act(_row(target=(0, 5), obstacles={N: 2})) == [N]  # two cells away: not yet in the way
+
+
+def test_it_keeps_clear_of_the_cells_seen_agents_could_take() -> None:
+    # an agent two cells north could step onto the cell north; one cell NE could too
+    assert _act(_row(target=(0, 5), agents={N: 2}))[0] != N
+    assert _act(_row(target=(0, 5), agents={1: 1}))[0] not in (N, 1)
+    # head-on, two cells apart: every cell ahead is contested, so each steps aside to its own right
+    # (clockwise of its goal): the first (heading east) to (0, -1), the second (heading west, two cells
+    # east of it) to (2, 1); they pass on opposite sides
+    east, west = _act(_row(target=(6, 0), agents={E: 2}), _row(target=(-6, 0), agents={W: 2}))
+    assert (east, west) == (S, N)
+    # its own target is safe to step on (arrivals never collide), whoever is near it
+    assert _act(_row(target=(0, 1), agents={N: 2})) == [N]
+
+
+def test_without_a_target_it_follows_the_attractor_then_explores() -> None:
+    hidden = (0, 0)
+    assert _act(_row(target=hidden, attractor=(3, -3))) == [3]  # SE, to the attractor
+    assert _act(_row(target=hidden, last=E)) == [E]  # on along its last move
+    assert _act(_row(target=hidden, last=E, obstacles={E: 1}))[0] != E
+    first = _act(*[_row(target=hidden, agent_id=i) for i in range(4)])
+    assert first == [1, 3, 5, 7]  # the first move spreads the team by id
+
+
+def test_turn5_turns_towards_the_best_move() -> None:
+    config = MinefieldConfig(pheromone=False, actions="turn5")
+    layout = ObservationLayout.of(config)
+    row = _row(target=(5, 0), last=N)  # heading north, target east: turn right 90 degrees (action 4)
+    assert scripted_actions(row[None], layout).tolist() == [4]
+    row = _row(target=(0, -5), last=N)  # target behind: the sharpest turn it has
+    assert scripted_actions(row[None], layout).tolist()[0] in (0, 4)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), order=st.permutations(range(16)))
+def test_the_actions_are_a_function_of_each_row_alone(seed: int, order: list[int]) -> None:
+    """The same rows in another order, alone or in another world's batch give the same actions: nothing but
+    the row is read."""
+    env = make_minefield_vec_env(n_worlds=4, seed=seed, pheromone=False)
+    obs = env.reset()
+    for _ in range(3):
+        obs, *_ = env.step(scripted_actions(obs, LAYOUT))
+    together = scripted_actions(obs, LAYOUT)
+    assert scripted_actions(obs[order], LAYOUT).tolist() == together[order].tolist()
+    assert [int(scripted_actions(obs[i : i + 1], LAYOUT)[0]) for i in range(16)] == together.tolist()
+
+
+def test_the_baseline_reads_no_simulator() -> None:
+    """The rule's module imports no world (only the config's sizes and the compass), and the baseline acts
+    with its env taken away."""
+    source = Path(__file__).resolve().parents[1] / "sb3_pcdqn" / "baselines" / "scripted_policy.py"
+    imported = [(node.module, [a.name for a in node.names]) for node in ast.walk(ast.parse(source.read_text()))
+                if isinstance(node, ast.ImportFrom)]
+    assert ("sb3_pcdqn.envs.core", ["DX", "DY"]) in imported
+    assert all(module in ("__future__", "dataclasses", "sb3_pcdqn.envs.config", "sb3_pcdqn.envs.core")
+               for module, _ in imported), imported
+    assert ("sb3_pcdqn.envs.core", ["DX", "DY"]) == next(i for i in imported if i[0] == "sb3_pcdqn.envs.core")
+    env = make_minefield_vec_env(n_worlds=2, seed=0, pheromone=False)
+    policy = ScriptedPolicy("MlpPolicy", env)
+    obs = env.reset()
+    expected = scripted_actions(obs, LAYOUT)
+    policy.env = None  # type: ignore[assignment]
+    assert policy.act(obs).tolist() == expected.tolist()
+
+
+def test_it_is_a_scripted_entry_of_the_registry_and_plays_a_grid_run(tmp_path) -> None:
+    from sb3_pcdqn.experiments.running.runner import run_one
+
+    assert isinstance(LEARNERS["scripted"], Scripted) and not LEARNERS["scripted"].has_network
+    run = parse_grid({"name": "s", "env": {"pheromone": False}, "train": {"trials": 200, "interval": 100},
+                      "variants": {"scripted": {"learner": "scripted"}}}).runs()[0]
+    info = run_one(run, tmp_path / "run")
+    assert info["trials"] == 200 and (tmp_path / "run" / "DONE").is_file()
+    assert info["last_interval"]["rates"]["arrived"] >= 0.97  # the paper's task: about 99.5% over 2000 trials
+
+
+@pytest.mark.parametrize("knobs", [{"pheromone": False}, {"patch_radius": 2, "presence": True},
+                                   {"target_visibility": "radius", "target_radius": 3, "lambda_": 0.0}])
+def test_it_plays_every_observation_layout(knobs) -> None:
+    env = make_minefield_vec_env(n_worlds=2, seed=3, **knobs)
+    layout = ObservationLayout.of(env.config)
+    obs = env.reset()
+    for _ in range(40):
+        actions = scripted_actions(obs, layout)
+        assert actions.shape == (env.num_envs,) and ((0 <= actions) & (actions < env.config.n_actions)).all()
+        obs, *_ = env.step(actions)
