@@ -37,7 +37,7 @@ INTERVALS_HEADER = ("run_id,variant,seed,interval,trial_start,trial_end,success,
                     "mean_team_return,accumulated_return")
 SUMMARY_HEADER = ("variant,seeds,trials_to_90,seeds_at_90,final_success_iqm,final_success_iqm_ci_low,"
                   "final_success_iqm_ci_high,final_hit_mine,final_collision,final_timeout,final_team_return,"
-                  "final_success_vs_planner")
+                  "final_success_vs_planner,final_success_vs_scripted")
 REPORT_FILES = ("intervals.csv", "summary.csv", "fig8_outcomes.png", "fig9_accumulated_reward.png")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 OUTCOMES = ("arrived", "hit_mine", "collision", "timeout")

@@ -107,7 +107,7 @@ def test_summary_csv_matches_hand_computation(grid: Path) -> None:
     assert list(summary.columns) == [
         "variant", "env.n_agents", "seeds", "trials_to_90", "seeds_at_90", "final_success_iqm",
         "final_success_iqm_ci_low", "final_success_iqm_ci_high", "final_hit_mine", "final_collision", "final_timeout",
-        "final_team_return", "final_success_vs_planner",
+        "final_team_return", "final_success_vs_planner", "final_success_vs_scripted",
     ]
     dqn, pcdqn = (summary[summary["variant"] == v].iloc[0] for v in ("dqn", "pcdqn"))
     assert dqn["seeds"] == 2 and pcdqn["seeds"] == 2
@@ -226,7 +226,8 @@ def test_summary_labels_name_the_iqm_and_its_bootstrap_ci(grid: Path) -> None:
     write_report(grid)
     columns = pd.read_csv(grid / "summary.csv").columns
     assert [c for c in columns if c.startswith("final_success")] == [
-        "final_success_iqm", "final_success_iqm_ci_low", "final_success_iqm_ci_high", "final_success_vs_planner"]
+        "final_success_iqm", "final_success_iqm_ci_low", "final_success_iqm_ci_high", "final_success_vs_planner",
+        "final_success_vs_scripted"]
     header = (grid / "summary.md").read_text().splitlines()[0].split(" | ")
     assert "final success, IQM [95% bootstrap CI]" in header
     assert not any("CI" in h and ("mean" in h or "t CI" in h) for h in header)

@@ -11,6 +11,7 @@ import ast
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -142,3 +143,39 @@ def test_it_plays_every_observation_layout(knobs) -> None:
         actions = scripted_actions(obs, layout)
         assert actions.shape == (env.num_envs,) and ((0 <= actions) & (actions < env.config.n_actions)).all()
         obs, *_ = env.step(actions)
+
+
+def _intervals(cells: dict[str, dict[int, float]]) -> pd.DataFrame:
+    """A one-interval table: variant -> {seed: final success}."""
+    rows = [{"run_id": f"{v}__seed={s}", "variant": v, "seed": s, "interval": 0, "trial_start": 0, "trial_end": 99,
+             "success": x, "hit_mine": 0.0, "timeout": 1.0 - x, "collision": 0.0, "mean_team_return": 0.0,
+             "accumulated_return": 0.0} for v, seeds in cells.items() for s, x in seeds.items()]
+    return pd.DataFrame(rows)
+
+
+def test_the_summary_shares_a_cell_s_success_with_the_scripted_policy_on_its_own_observation(tmp_path) -> None:
+    """``final_success_vs_scripted``: the cell's mean final success over the seeds it shares with the scripted
+    cell of the same observation, divided by the scripted cell's; a scripted cell of another observation (the
+    medium on) is not the reference of a learner without it, whatever their rewards."""
+    import yaml
+
+    from sb3_pcdqn.experiments.reports.ceiling import reference_layouts
+    from sb3_pcdqn.experiments.reports.report import summary_markdown, summary_table
+
+    (tmp_path / "grid.yaml").write_text(yaml.safe_dump({"env": {"size": 8}, "variants": {
+        "d3qn": {"env": {"pheromone": False, "sigma": 0.5}}, "pcdqn": {"env": {"evaporation": 0.3}},
+        "scripted": {"learner": "scripted", "env": {"pheromone": False, "evaporation": 0.9}},
+        "scripted_pcdqn": {"learner": "scripted", "env": {"evaporation": 0.3}},
+        "planner": {"learner": "planner"}}}))
+    references = reference_layouts(tmp_path)
+    assert set(references) == {"planner", "scripted"}
+    table = _intervals({"d3qn": {0: 0.6, 1: 0.8}, "pcdqn": {0: 0.9, 1: 0.9, 2: 0.3},
+                        "scripted": {0: 0.8, 1: 0.8}, "scripted_pcdqn": {0: 1.0, 1: 0.8},
+                        "planner": {0: 1.0, 1: 1.0}})
+    summary = summary_table(table, references).set_index("variant")
+    assert summary.loc["d3qn", "final_success_vs_scripted"] == pytest.approx(1.4 / 1.6)
+    assert summary.loc["pcdqn", "final_success_vs_scripted"] == pytest.approx(1.8 / 1.8)  # seeds 0, 1 only
+    assert summary.loc["scripted", "final_success_vs_scripted"] == pytest.approx(1.0)
+    assert summary.loc["d3qn", "final_success_vs_planner"] == pytest.approx(0.7)
+    header = summary_markdown(summary.reset_index()).splitlines()[0]
+    assert header.endswith("| of the planner's success | of the scripted policy's success |")

@@ -21,14 +21,17 @@ SHAPED = ("paper_shaped", "tan2008_shaped", "scale_shaped")  # the reproduction 
                                             ("findings", 40)])
 def test_shipped_grid_expands(name: str, n_runs: int) -> None:
     runs = load_grid(GRIDS / f"{name}.yaml").runs()
-    assert len(runs) == n_runs
-    assert len({r.run_id for r in runs}) == n_runs
+    scripted = SCRIPTED_RUNS.get(name, 0)  # the same-information references beside the learners
+    assert len(runs) == n_runs + scripted
+    assert len({r.run_id for r in runs}) == n_runs + scripted
 
 
 def test_paper_grid_is_the_papers_setup() -> None:
     runs = load_grid(GRIDS / "paper.yaml").runs()
     variants = sorted({r.cell["variant"] for r in runs})
-    assert variants == sorted(["dqn", "ddqn", "dueling", "per", "d3qn_per", "pcdqn", "sb3_dqn", "qrdqn", "planner"])
+    assert variants == sorted(["dqn", "ddqn", "dueling", "per", "d3qn_per", "pcdqn", "sb3_dqn", "qrdqn", "planner",
+                               "scripted", "scripted_pcdqn"])
+    runs = [r for r in runs if r.learner != "scripted"]
     assert {(r.env.n_agents, r.env.size, r.env.n_mines, r.train.trials) for r in runs} == {(4, 16, 15, 2000)}
     assert sorted({r.seed for r in runs}) == list(range(10))
     pheromone = {r.cell["variant"]: r.env.pheromone for r in runs}
@@ -49,7 +52,7 @@ def test_every_reproduction_grid_has_its_planner_ceiling_on_the_same_layouts() -
 @pytest.mark.parametrize(("name", "n_runs"), [("paper_shaped", 100), ("tan2008_shaped", 40), ("scale_shaped", 270)])
 def test_shaped_grid_expands_and_runs_the_shaped_form(name: str, n_runs: int) -> None:
     runs = load_grid(GRIDS / f"{name}.yaml").runs()
-    assert len(runs) == n_runs and sorted({r.seed for r in runs}) == list(range(10))
+    assert len(runs) == n_runs + SCRIPTED_RUNS[name] and sorted({r.seed for r in runs}) == list(range(10))
     assert {(r.env.reward, r.env.observe_time) for r in runs} == {("shaped", True)}
     literal = {r.cell["variant"]: r for r in load_grid(GRIDS / f"{name.removesuffix('_shaped')}.yaml").runs()}
     if name != "scale_shaped":  # the same tasks as the literal grid, variant by variant
@@ -78,7 +81,7 @@ def test_shaped_grids_use_each_learners_own_tuned_values() -> None:
                        {k: _three_digits(v) for k, v in values["env"].items()})
     for name in SHAPED:
         for run in load_grid(GRIDS / f"{name}.yaml").runs():
-            if run.learner == "planner":
+            if run.learner in ("planner", "scripted"):
                 continue
             tuned_as = "pcdqn" if run.cell["variant"].startswith("pcdqn") else "d3qn_per"
             assert run.env.pheromone == (tuned_as == "pcdqn" and run.cell["variant"] != "pcdqn_off")
@@ -108,7 +111,7 @@ def test_stigmergy_grid_runs_each_learner_with_its_own_tuned_values_on_both_task
     """grids/stigmergy.yaml: per task, pcdqn (and pcdqn_off, its values with the medium off) takes
     reports/stigmergy/tune/<task>_pcdqn/best.yaml and d3qn_per <task>_d3qn_per's, to 3 significant digits;
     the hidden task hides the target beyond 3 cells and drops r_range; every learner has its planner."""
-    runs = load_grid(GRIDS / "stigmergy.yaml").runs()
+    runs = [r for r in load_grid(GRIDS / "stigmergy.yaml").runs() if r.learner != "scripted"]
     assert len(runs) == 80 and sorted({r.seed for r in runs}) == list(range(10))
     assert {(r.env.n_agents, r.env.size, r.env.n_mines, r.env.reward, r.train.trials) for r in runs} == \
            {(4, 16, 15, "paper", 2000)}
@@ -139,9 +142,9 @@ def test_stigmergy_tune_files_give_both_learners_the_same_rl_box_budget_and_seed
         assert on.base.env.pheromone and not off.base.env.pheromone
 
 
-#: each shipped file's runs, pinned (count, first 16 hex digits of the SHA-256 of their configs as JSON): a
-#: rewrite of a file (such as variants that extend others instead of copying their blocks) must expand to
-#: the very same runs
+#: each shipped file's runs but the scripted baseline's, pinned (count, first 16 hex digits of the SHA-256 of
+#: their configs as JSON): a rewrite of a file (such as variants that extend others instead of copying their
+#: blocks, or the scripted references added beside the planner) must expand to the very same runs
 PINNED_RUNS = {
     "findings": (40, "0968e76f1f2a7381"), "paper": (90, "749fba7df20b5fee"), "paper_shaped": (100, "d32a7124546c7dbb"),
     "scale": (360, "229de71fa28c38b9"), "scale_shaped": (270, "03a8b9cbb3743704"), "smoke": (4, "c54558be4730d7b4"),
@@ -162,8 +165,32 @@ def test_every_shipped_file_expands_to_its_pinned_runs(name: str) -> None:
     path = resolve(name)
     runs = load_tune(path).grid.runs() if "search" in yaml.safe_load(path.read_text()) or name.startswith("tune") \
         else load_grid(path).runs()
-    digest = hashlib.sha256(json.dumps([r.to_dict() for r in runs], sort_keys=True, default=str).encode()).hexdigest()
-    assert (len(runs), digest[:16]) == PINNED_RUNS[name]
+    kept = [r.to_dict() for r in runs if r.learner != "scripted"]
+    digest = hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()
+    assert (len(kept), digest[:16]) == PINNED_RUNS[name]
+    assert sum(r.learner == "scripted" for r in runs) == SCRIPTED_RUNS.get(name, 0)
+
+
+#: the scripted baseline's runs in each shipped file: one per seed and observation its learners get
+SCRIPTED_RUNS = {"paper": 20, "paper_shaped": 20, "scale": 180, "scale_shaped": 180, "stigmergy": 40,
+                 "tan2008": 20, "tan2008_shaped": 20}
+
+
+def _observed(run) -> tuple:
+    """What an agent of ``run`` observes: every knob but the reward's (the medium's are moot without it)."""
+    from sb3_pcdqn.experiments.reports.ceiling import MEDIUM_KNOBS, REWARD_KNOBS
+
+    env = run.env.to_dict()
+    return tuple((k, None if k in MEDIUM_KNOBS and not env["pheromone"] else v)
+                 for k, v in sorted(env.items()) if k not in REWARD_KNOBS)
+
+
+@pytest.mark.parametrize("name", sorted(SCRIPTED_RUNS))
+def test_every_learner_run_beside_a_planner_has_a_scripted_reference_on_its_observation(name: str) -> None:
+    runs = load_grid(GRIDS / f"{name}.yaml").runs()
+    scripted = {(_observed(r), r.seed) for r in runs if r.learner == "scripted"}
+    learners = [r for r in runs if r.learner not in ("planner", "scripted")]
+    assert learners and all((_observed(r), r.seed) in scripted for r in learners), name
 
 
 def test_the_shipped_grids_extend_variants_instead_of_copying_them() -> None:

@@ -30,6 +30,14 @@ CASES = {  # name: (command after the config, signal, to the whole group)
 }
 
 
+def _default_signals() -> None:
+    """In the command's process, before it starts: SIGINT and SIGTERM as a terminal gives them. A shell starts a
+    background job with SIGINT ignored, and a command started so keeps ignoring it (as it should); the test
+    may run under such a job."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _children(pid: int) -> list[str]:
     return subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
 
@@ -50,7 +58,8 @@ def test_a_signal_stops_the_command_and_its_workers_in_one_line(tmp_path: Path, 
         **tiny_tune("sig")["tune"], "pruner": "none"}}))
     out = tmp_path / "out"
     proc = subprocess.Popen([*CLI, verb, str(path), "--out", str(out), "--no-progress", *extra], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_default_signals)
     try:
         deadline = time.monotonic() + 120
         started = (lambda: list(out.glob("runs/*/config.yaml"))) if verb == "grid" else \

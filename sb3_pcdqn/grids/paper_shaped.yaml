@@ -24,6 +24,9 @@ variants:
   sb3_dqn: {learner: sb3_dqn, env: {pheromone: false}}
   qrdqn: {learner: qrdqn, env: {pheromone: false}}
   planner: {learner: planner, env: {pheromone: false}}
+  # the same-information references (docs/baselines.md): without the medium, and with pcdqn's
+  scripted: {learner: scripted, env: {pheromone: false}}
+  scripted_pcdqn: {extends: pcdqn, learner: scripted}
 grid:
-  variant: [dqn, ddqn, dueling, per, d3qn_per, pcdqn, pcdqn_off, sb3_dqn, qrdqn, planner]
+  variant: [dqn, ddqn, dueling, per, d3qn_per, pcdqn, pcdqn_off, sb3_dqn, qrdqn, planner, scripted, scripted_pcdqn]
   seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -24,7 +24,15 @@ variants:
   planner16: {learner: planner, env: {size: 16, n_mines: 15, max_steps: 30, pheromone: false}}
   planner32: {learner: planner, env: {size: 32, n_mines: 60, max_steps: 60, pheromone: false}}
   planner64: {learner: planner, env: {size: 64, n_mines: 240, max_steps: 120, pheromone: false}}
+  # the same-information references (docs/baselines.md): each learner's observation, by a fixed rule
+  scripted_pcdqn16: {extends: pcdqn16, learner: scripted}
+  scripted_pcdqn32: {extends: pcdqn32, learner: scripted}
+  scripted_pcdqn64: {extends: pcdqn64, learner: scripted}
+  scripted16: {extends: d3qn_per16, learner: scripted}
+  scripted32: {extends: d3qn_per32, learner: scripted}
+  scripted64: {extends: d3qn_per64, learner: scripted}
 grid:
-  variant: [pcdqn16, pcdqn32, pcdqn64, d3qn_per16, d3qn_per32, d3qn_per64, planner16, planner32, planner64]
+  variant: [pcdqn16, pcdqn32, pcdqn64, d3qn_per16, d3qn_per32, d3qn_per64, planner16, planner32, planner64,
+            scripted_pcdqn16, scripted_pcdqn32, scripted_pcdqn64, scripted16, scripted32, scripted64]
   env.n_agents: [4, 16, 64]
   seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

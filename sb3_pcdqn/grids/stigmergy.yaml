@@ -29,7 +29,13 @@ variants:
     env: {pheromone: false}
     algo: {exploration_fraction: 0.0666, gamma: 0.974, learning_rate: 0.00262, target_update_interval: 2686}
   paper_planner: {learner: planner, env: {pheromone: false}}
+  # the same-information references (docs/baselines.md): each task's observation with and without the medium
+  hidden_scripted: {extends: hidden_pcdqn, learner: scripted}
+  hidden_scripted_off: {extends: hidden_d3qn_per, learner: scripted}
+  paper_scripted: {extends: paper_pcdqn, learner: scripted}
+  paper_scripted_off: {extends: paper_d3qn_per, learner: scripted}
 grid:
   variant: [hidden_pcdqn, hidden_pcdqn_off, hidden_d3qn_per, hidden_planner,
-            paper_pcdqn, paper_pcdqn_off, paper_d3qn_per, paper_planner]
+            paper_pcdqn, paper_pcdqn_off, paper_d3qn_per, paper_planner,
+            hidden_scripted, hidden_scripted_off, paper_scripted, paper_scripted_off]
   seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -17,6 +17,9 @@ variants:
   pcdqn_off: {extends: pcdqn, env: {pheromone: false}}
   d3qn_per: {env: {pheromone: false}}
   planner: {learner: planner, env: {pheromone: false}}
+  # the same-information references (docs/baselines.md): without the medium, and with pcdqn's
+  scripted: {learner: scripted, env: {pheromone: false}}
+  scripted_pcdqn: {extends: pcdqn, learner: scripted}
 grid:
-  variant: [pcdqn, pcdqn_off, d3qn_per, planner]
+  variant: [pcdqn, pcdqn_off, d3qn_per, planner, scripted, scripted_pcdqn]
   seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -47,7 +47,7 @@ INTERVAL_COLUMNS = ("interval", "trial_start", "trial_end", *RATES, "mean_team_r
 
 SUMMARY_COLUMNS = ("seeds", "trials_to_90", "seeds_at_90", "final_success_iqm", "final_success_iqm_ci_low",
                    "final_success_iqm_ci_high", "final_hit_mine", "final_collision", "final_timeout",
-                   "final_team_return", "final_success_vs_planner")
+                   "final_team_return", "final_success_vs_planner", "final_success_vs_scripted")
 """Columns of the summary table (:func:`~sb3_pcdqn.experiments.reports.report.summary_table`) after the cell axes.
 
 Defined here because no cell axis may take one of these names (nor an interval column's): the

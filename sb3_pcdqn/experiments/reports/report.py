@@ -56,7 +56,7 @@ from scipy import stats
 from sb3_pcdqn.experiments.folders.files import write_atomic
 from sb3_pcdqn.experiments.folders.run_folder import DONE
 from sb3_pcdqn.experiments.reports import scaling
-from sb3_pcdqn.experiments.reports.ceiling import PlannerLayouts, planner_layouts, planner_shares
+from sb3_pcdqn.experiments.reports.ceiling import REFERENCES, References, reference_layouts, reference_shares
 from sb3_pcdqn.experiments.reports.figures import BAND_LABEL, FONT, agg_figure, save_figure, style_axes
 from sb3_pcdqn.experiments.reports.intervals import (
     SUMMARY_COLUMNS,
@@ -92,7 +92,7 @@ _TOLERANCE = 1e-9  # success >= 0.9 survives a round trip through the CSV
 # --- 1. Summary over seeds -------------------------------------------------------------------------------
 
 
-def summary_table(intervals: pd.DataFrame, planners: PlannerLayouts | None = None) -> pd.DataFrame:
+def summary_table(intervals: pd.DataFrame, references: References | None = None) -> pd.DataFrame:
     """One row per cell of an interval table (as :func:`~.intervals.interval_table` makes it, or read from its CSV).
 
     The cell axes are the columns between ``run_id`` and ``seed``. Columns: the cell axes, then
@@ -110,15 +110,18 @@ def summary_table(intervals: pd.DataFrame, planners: PlannerLayouts | None = Non
     ``final_team_return``          mean over seeds of the last interval's mean_team_return
     ``final_success_vs_planner``   the cell's last-interval success as a share of the planner's on the
                                    same layouts (empty without a planner cell that matches)
+    ``final_success_vs_scripted``  ... of the scripted policy's, on the same layouts and observation
+                                   (empty without a scripted cell that matches)
     =============================  ================================================================
 
     A seed's last interval is its own last complete one. Cells keep their order of first appearance.
 
-    ``planners`` maps each variant of the grid to its layout key (:func:`~.ceiling.planner_layouts`); the planner
-    cell that matches a cell has the same values on every other axis, a planner variant with the same
-    layout key, and the seeds in common are the layouts compared: the share is the cell's mean final
-    success over those seeds divided by the planner's (the same trials of the same worlds, since a
-    trial's layout depends on the seed, the world and the trial's number only).
+    ``references`` maps each reference learner (planner, scripted) to its variants and every variant's
+    matching key (:func:`~.ceiling.reference_layouts`); the reference cell that matches a cell has the same
+    values on every other axis and a variant with the same key, and the seeds in common are the layouts
+    compared: the share is the cell's mean final success over those seeds divided by the reference's (the
+    same trials of the same worlds, since a trial's layout depends on the seed, the world and the trial's
+    number only).
     """
     axes = cell_axes(intervals)
     rows = []
@@ -142,11 +145,11 @@ def summary_table(intervals: pd.DataFrame, planners: PlannerLayouts | None = Non
             "final_collision": float(last["collision"].mean()),
             "final_timeout": float(last["timeout"].mean()),
             "final_team_return": float(last["mean_team_return"].mean()),
-            "final_success_vs_planner": math.nan,
+            **{column: math.nan for column in REFERENCES.values()},
         })
         finals.append(dict(zip(last["seed"].astype(int).tolist(), final_success.tolist())))
-    if planners is not None and "variant" in axes:
-        planner_shares(rows, finals, axes, planners)
+    if references and "variant" in axes:
+        reference_shares(rows, finals, axes, references)
     return pd.DataFrame(rows, columns=[*axes, *SUMMARY_COLUMNS])
 
 
@@ -157,15 +160,16 @@ def summary_markdown(summary: pd.DataFrame) -> str:
     seeds, trials to 90% (median over seeds; "not reached" when that median is empty) with the number
     of seeds that got there, the IQM of the final success with its 95% percentile-bootstrap CI
     (header :data:`SUCCESS_HEADER`), and the mean final hit-mine, collision and timeout rates, as
-    percentages with one decimal; with a planner cell in the grid, the final success as a share of the
-    planner's on the same layouts.
+    percentages with one decimal; with a planner (scripted) cell in the grid, the final success as a share of
+    the planner's (the scripted policy's) on the same layouts.
     """
     axes = list(summary.columns[: list(summary.columns).index("seeds")])
     varying = [a for a in axes if summary[a].nunique(dropna=False) > 1] or axes
-    ceiling = "final_success_vs_planner" in summary and bool(summary["final_success_vs_planner"].notna().any())
+    shown = [(column, f"of the {learner if learner == 'planner' else 'scripted policy'}'s success")
+             for learner, column in REFERENCES.items()
+             if column in summary and bool(summary[column].notna().any())]
     header = [*varying, "seeds", "trials to 90% (seeds there)", SUCCESS_HEADER, "hit mine", "collision", "timeout"]
-    if ceiling:
-        header.append("of the planner's success")
+    header += [title for _, title in shown]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
 
     def pct(value: float) -> str:
@@ -180,8 +184,8 @@ def summary_markdown(summary: pd.DataFrame) -> str:
             f"{100 * row['final_success_iqm_ci_high']:.1f}]",
             pct(row["final_hit_mine"]), pct(row["final_collision"]), pct(row["final_timeout"]),
         ]
-        if ceiling:
-            share = row["final_success_vs_planner"]
+        for column, _ in shown:
+            share = row[column]
             cells.append("-" if share is None or math.isnan(share) else pct(share))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -327,7 +331,7 @@ def write_report(out_dir: str | Path, dest: str | Path | None = None, *,
             raise ValueError(f"no complete interval of trials in the finished runs of {out_dir}")
         text = csv_text(table)
         intervals = pd.read_csv(io.StringIO(text))  # as read back from the file: see the module doc
-    summary = summary_table(intervals, planner_layouts(out_dir))
+    summary = summary_table(intervals, reference_layouts(out_dir))
 
     folder = Path(dest) if dest is not None else out_dir
     folder.mkdir(parents=True, exist_ok=True)

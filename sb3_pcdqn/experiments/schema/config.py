@@ -53,11 +53,17 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class Variant:
-    """A named override: which learner, and env / algo keys on top of the file's."""
+    """A named override: which learner, and env / algo keys on top of the file's.
+
+    ``task_gamma``: for a fixed-rule baseline that extends a learner's variant, that learner's gamma, which
+    the task's potential terms follow as they do for the learner (:func:`~sb3_pcdqn.envs.reward.with_learner_gamma`),
+    so that the baseline plays the learner's very task; None otherwise.
+    """
 
     learner: str = "pcdqn"
     env: dict[str, Any] = field(default_factory=dict)
     algo: dict[str, Any] = field(default_factory=dict)
+    task_gamma: float | None = None
 
 
 @dataclass(frozen=True)
@@ -252,6 +258,8 @@ class GridConfig:
                 algo[key] = value
             elif section == "train":
                 train[key] = value
+        if variant.task_gamma is not None:
+            env = with_learner_gamma(env, variant.task_gamma)
         return RunSpec(variant.learner, env, algo, train)
 
     def _resolve(self, cell: dict[str, Any], seed: int) -> RunConfig:

@@ -22,7 +22,9 @@ Rules
     - Precedence: top-level ``env``/``algo``/``train`` < the variant's < a grid axis.
     - ``extends: OTHER`` starts a variant from another variant of the file (which may extend a third):
       its ``learner`` unless the variant names one, and its ``env`` and ``algo`` keys, over which the
-      variant's own keys lie. An unknown name and a loop of extends are errors.
+      variant's own keys lie. A fixed-rule baseline (``planner``, ``scripted``) inherits the ``env`` only:
+      ``scripted_pcdqn: {extends: pcdqn, learner: scripted}`` is the scripted policy on pcdqn's task, with
+      pcdqn's observation. An unknown name and a loop of extends are errors.
     - Without a ``variant`` axis every defined variant is crossed (just ``pcdqn`` when none is
       defined); without a ``seed`` axis the seed is 0.
     - Top-level ``algo`` keys that a variant's learner does not take (for example ``dueling`` for
@@ -53,7 +55,7 @@ from sb3_pcdqn.envs.config import check_knob
 from sb3_pcdqn.errors import ConfigError, SettingError, short_repr
 from sb3_pcdqn.experiments.schema.checks import is_int
 from sb3_pcdqn.experiments.schema.config import ENV_KNOBS, MAX_SEED, GridConfig, Variant, check_train
-from sb3_pcdqn.experiments.schema.learners import LEARNERS, check_algo
+from sb3_pcdqn.experiments.schema.learners import LEARNERS, Scripted, check_algo
 from sb3_pcdqn.experiments.schema.limits import MAX_RUNS
 from sb3_pcdqn.experiments.schema.yaml_reader import dotted, line_of, read_yaml
 
@@ -279,7 +281,7 @@ def _variants_section(value: Any, fail: Callable[..., ConfigError]) -> dict[str,
             raise fail(f"must be one of {', '.join(LEARNERS)}, got {short_repr(learner)}", *path, "learner")
         env = _env_section(spec.get("env"), fail, (*path, "env"))
         algo = _algo_section(spec.get("algo"), fail, (*path, "algo"), learner)
-        variants[vname] = Variant(learner, env, algo)
+        variants[vname] = Variant(learner, env, algo, spec.get("task_gamma"))
     return variants
 
 
@@ -306,7 +308,29 @@ def _extended(name: str, raw: dict[Any, Any], fail: Callable[..., ConfigError]) 
                 spec[section] = {**spec.get(section, {}), **own[section]}
             elif own.get(section) is not None:
                 spec[section] = own[section]  # not a mapping: _env_section / _algo_section say so
+    learner = spec.get("learner", "pcdqn")
+    if len(chain) > 1 and isinstance(learner, str) and isinstance(LEARNERS.get(learner), Scripted):
+        itself = raw[name] if isinstance(raw[name], dict) else {}
+        inherited: dict[Any, Any] = spec["algo"] if isinstance(spec.get("algo"), dict) else {}
+        spec["algo"] = itself.get("algo")  # a fixed rule inherits the task only, and the gamma its potentials take
+        spec["task_gamma"] = _task_gamma(chain, raw, inherited)
     return spec
+
+
+def _task_gamma(chain: list[str], raw: dict[Any, Any], algo: dict[Any, Any]) -> float | None:
+    """The gamma of the nearest learner a fixed-rule variant's ``chain`` extends: the merged ``algo``'s, else
+    that learner's default; None when no learner is extended."""
+    for vname in chain[1:]:
+        own = raw[vname] if isinstance(raw[vname], dict) else {}
+        learner = own.get("learner", "pcdqn") if "learner" in own or vname == chain[-1] else None
+        if learner is None:
+            continue
+        entry = LEARNERS.get(learner) if isinstance(learner, str) else None
+        if entry is None or isinstance(entry, Scripted):
+            return None
+        gamma = algo.get("gamma", entry.defaults.get("gamma"))
+        return float(gamma) if isinstance(gamma, (int, float)) and not isinstance(gamma, bool) else None
+    return None
 
 
 def _grid_section(value: Any, fail: Callable[..., ConfigError], variants: dict[str, Variant]) -> dict[str, list[Any]]:
