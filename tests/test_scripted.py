@@ -179,3 +179,21 @@ def test_the_summary_shares_a_cell_s_success_with_the_scripted_policy_on_its_own
     assert summary.loc["d3qn", "final_success_vs_planner"] == pytest.approx(0.7)
     header = summary_markdown(summary.reset_index()).splitlines()[0]
     assert header.endswith("| of the planner's success | of the scripted policy's success |")
+
+
+def test_a_scripted_variant_plays_the_learner_s_task_with_its_gamma_and_grid_yaml_keeps_it() -> None:
+    """``extends`` a shaped learner's variant: its env, and the potential_gamma the learner's gamma sets (the
+    64x64 shaped task is valid only at it), none of its algo keys; the resolved grid.yaml gives the same runs."""
+    data = {"name": "g", "env": {"reward": "shaped", "size": 8, "n_mines": 3, "max_steps": 20},
+            "train": {"trials": 10, "interval": 5},
+            "variants": {"learn": {"env": {"sigma": 0.01}, "algo": {"gamma": 0.97, "batch_size": 8}},
+                         "script": {"extends": "learn", "learner": "scripted"}}}
+    grid = parse_grid(data)
+    learn, script = grid.runs()
+    assert (script.learner, dict(script.algo), script.env.sigma) == ("scripted", {}, 0.01)
+    assert script.env.potential_gamma == learn.env.potential_gamma == 0.97
+    again = parse_grid(grid.to_dict())
+    assert [r.to_dict() for r in again.runs()] == [r.to_dict() for r in grid.runs()]
+    with pytest.raises(Exception, match="does not apply to learner 'scripted'"):
+        parse_grid({**data, "variants": {**data["variants"], "script": {"extends": "learn", "learner": "scripted",
+                                                                         "algo": {"gamma": 0.9}}}})

@@ -205,10 +205,18 @@ class GridConfig:
         """The grid as a plain mapping (what a resolved ``grid.yaml`` holds)."""
         return {
             "name": self.name, "env": dict(self.env), "algo": dict(self.algo), "train": dict(self.train),
-            "variants": {k: {"learner": v.learner, "env": dict(v.env), "algo": dict(v.algo)}
+            "variants": {k: {"learner": v.learner, "env": self._variant_env(v), "algo": dict(v.algo)}
                          for k, v in self.variants.items()},
             "grid": {k: list(v) for k, v in self.axes.items()},
         }
+
+    def _variant_env(self, variant: Variant) -> dict[str, Any]:
+        """A variant's env as ``grid.yaml`` holds it: a fixed rule's task gamma written as the
+        ``potential_gamma`` it sets, so that the file alone gives the same runs."""
+        if variant.task_gamma is None:
+            return dict(variant.env)
+        taken = with_learner_gamma({**self.env, **variant.env}, variant.task_gamma)
+        return {**variant.env, **({"potential_gamma": taken["potential_gamma"]} if "potential_gamma" in taken else {})}
 
     def runs(self) -> list[RunConfig]:
         """Every cell x seed, in axis order (the first axis varies slowest); each resolved and checked once
