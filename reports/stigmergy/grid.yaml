@@ -111,6 +111,162 @@ variants:
     env:
       pheromone: false
     algo: {}
+  scripted_hidden_pcdqn:
+    learner: scripted
+    env:
+      size: 16
+      n_agents: 4
+      n_mines: 15
+      n_targets: 1
+      max_steps: 30
+      sense_range: 5
+      actions: compass8
+      min_start_distance: 4
+      id_encoding: onehot
+      turn_penalty: 0.0538
+      stop_penalty: 0.0624
+      sigma: 0.0241
+      lambda_: 0.0
+      beta: 0.263
+      pheromone: true
+      deposit: arrival
+      evaporation: 0.849
+      diffusion: 0.184
+      eps_0: 1.0
+      eps_min: 0.0
+      eps_max: 10.0
+      gauss_a: 1.0
+      gauss_b: 0.0
+      c: 0.764
+      attractor_rule: argmax
+      attractor_reward: potential
+      potential_gamma: 0.99
+      reward: paper
+      timeout_penalty: 1.0
+      observe_time: false
+      target_visibility: radius
+      target_radius: 3
+      presence: false
+      presence_evaporation: 0.5
+      patch_radius: 0
+    algo: {}
+  scripted_hidden_pcdqn_off:
+    learner: scripted
+    env:
+      size: 16
+      n_agents: 4
+      n_mines: 15
+      n_targets: 1
+      max_steps: 30
+      sense_range: 5
+      actions: compass8
+      min_start_distance: 4
+      id_encoding: onehot
+      turn_penalty: 0.0538
+      stop_penalty: 0.0624
+      sigma: 0.0241
+      lambda_: 0.0
+      beta: 0.263
+      pheromone: false
+      deposit: arrival
+      evaporation: 0.849
+      diffusion: 0.184
+      eps_0: 1.0
+      eps_min: 0.0
+      eps_max: 10.0
+      gauss_a: 1.0
+      gauss_b: 0.0
+      c: 0.764
+      attractor_rule: argmax
+      attractor_reward: potential
+      potential_gamma: 0.99
+      reward: paper
+      timeout_penalty: 1.0
+      observe_time: false
+      target_visibility: radius
+      target_radius: 3
+      presence: false
+      presence_evaporation: 0.5
+      patch_radius: 0
+    algo: {}
+  scripted_paper_pcdqn:
+    learner: scripted
+    env:
+      size: 16
+      n_agents: 4
+      n_mines: 15
+      n_targets: 1
+      max_steps: 30
+      sense_range: 5
+      actions: compass8
+      min_start_distance: 4
+      id_encoding: onehot
+      turn_penalty: 0.0538
+      stop_penalty: 0.0624
+      sigma: 0.0241
+      lambda_: 0.268
+      beta: 0.429
+      pheromone: true
+      deposit: arrival
+      evaporation: 0.165
+      diffusion: 0.05
+      eps_0: 1.0
+      eps_min: 0.0
+      eps_max: 10.0
+      gauss_a: 1.0
+      gauss_b: 0.0
+      c: 0.223
+      attractor_rule: argmax
+      attractor_reward: potential
+      potential_gamma: 0.99
+      reward: paper
+      timeout_penalty: 1.0
+      observe_time: false
+      target_visibility: always
+      target_radius: 5
+      presence: true
+      presence_evaporation: 0.965
+      patch_radius: 2
+    algo: {}
+  scripted_paper_pcdqn_off:
+    learner: scripted
+    env:
+      size: 16
+      n_agents: 4
+      n_mines: 15
+      n_targets: 1
+      max_steps: 30
+      sense_range: 5
+      actions: compass8
+      min_start_distance: 4
+      id_encoding: onehot
+      turn_penalty: 0.0538
+      stop_penalty: 0.0624
+      sigma: 0.0241
+      lambda_: 0.268
+      beta: 0.429
+      pheromone: false
+      deposit: arrival
+      evaporation: 0.165
+      diffusion: 0.05
+      eps_0: 1.0
+      eps_min: 0.0
+      eps_max: 10.0
+      gauss_a: 1.0
+      gauss_b: 0.0
+      c: 0.223
+      attractor_rule: argmax
+      attractor_reward: potential
+      potential_gamma: 0.99
+      reward: paper
+      timeout_penalty: 1.0
+      observe_time: false
+      target_visibility: always
+      target_radius: 5
+      presence: true
+      presence_evaporation: 0.965
+      patch_radius: 2
+    algo: {}
 grid:
   variant:
   - hidden_pcdqn
@@ -121,6 +277,10 @@ grid:
   - paper_pcdqn_off
   - paper_d3qn_per
   - paper_planner
+  - scripted_hidden_pcdqn
+  - scripted_hidden_pcdqn_off
+  - scripted_paper_pcdqn
+  - scripted_paper_pcdqn_off
   seed:
   - 0
   - 1
