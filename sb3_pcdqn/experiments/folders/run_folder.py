@@ -38,6 +38,8 @@ CONFIG_FILE = "config.yaml"
 TRIAL_COLUMNS = ("trial", "world", "steps", "arrived", "hit_mine", "collision", "timeout", "team_return")
 CONFIG_MEMBER = "sb3_pcdqn.yaml"
 """The model zip's member that holds the run config."""
+GRID_FILE = "grid.yaml"
+"""A grid folder's resolved grid file (``GridConfig.to_dict``), beside its ``runs/``."""
 RUN_INFO = "run.json"
 """The run's record: wall time, timesteps, the last interval's rates, device, versions, host."""
 RUN_FILES = (CONFIG_FILE, "trials.csv", "model.zip", RUN_INFO, DONE)  # in the order they are written
@@ -142,3 +144,16 @@ def run_timing(run_dir: Path) -> tuple[float, float, float]:
     if not (wall > 0 and timesteps > 0 and slots > 0):
         raise ValueError(f"{run_dir}: run.json has wall_time_s {wall} and timesteps {timesteps}; both must be > 0")
     return wall, timesteps, slots
+
+
+def read_grid_file(out_dir: str | Path) -> dict[str, Any]:
+    """A grid folder's ``grid.yaml`` as a mapping, or ``{}`` when it is missing or not a YAML mapping (the
+    reports then go without what it tells: axis order, the reference variants)."""
+    path = Path(out_dir) / GRID_FILE
+    if not path.is_file():
+        return {}
+    try:
+        grid = yaml.safe_load(path.read_text())
+    except yaml.YAMLError:
+        return {}
+    return grid if isinstance(grid, dict) else {}

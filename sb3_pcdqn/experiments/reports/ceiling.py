@@ -16,9 +16,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from sb3_pcdqn.envs.config import MinefieldConfig
+from sb3_pcdqn.experiments.folders.run_folder import read_grid_file
 
 __all__ = ["LAYOUT_KNOBS", "REFERENCES", "REWARD_KNOBS", "References", "reference_layouts", "reference_shares"]
 
@@ -45,14 +44,8 @@ def reference_layouts(out_dir: str | Path) -> References:
     """From a grid folder's ``grid.yaml``: for each reference learner with a variant in the grid, those variants
     and every variant's key (its :data:`LAYOUT_KNOBS` for the planner; every knob but :data:`REWARD_KNOBS`
     for the scripted policy; the grid's ``env`` under the variant's, defaults for the rest); empty without."""
-    path = Path(out_dir) / "grid.yaml"
-    if not path.is_file():
-        return {}
-    try:
-        grid = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError:
-        return {}
-    variants = grid.get("variants") if isinstance(grid, dict) else None
+    grid = read_grid_file(out_dir)
+    variants = grid.get("variants")
     if not isinstance(variants, dict):
         return {}
     top: dict[str, Any] = grid["env"] if isinstance(grid.get("env"), dict) else {}

@@ -20,9 +20,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import yaml
 
-from sb3_pcdqn.experiments.folders.run_folder import Run, done_folders, read_run
+from sb3_pcdqn.experiments.folders.run_folder import Run, done_folders, read_grid_file, read_run
 
 __all__ = [
     "RATES",
@@ -82,13 +81,7 @@ def load_runs(out_dir: str | Path) -> list[Run]:
 
 def _grid_order(out_dir: Path) -> dict[str, list[Any]]:
     """Axis values in the order the folder's ``grid.yaml`` lists them (empty without one)."""
-    path = out_dir / "grid.yaml"
-    if not path.is_file():
-        return {}
-    try:
-        grid = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError:
-        return {}
+    grid = read_grid_file(out_dir)
     axes = {str(k): list(v) for k, v in (grid.get("grid") or {}).items() if isinstance(v, list)}
     if "variant" not in axes and isinstance(grid.get("variants"), dict):
         axes["variant"] = list(grid["variants"])
