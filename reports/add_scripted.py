@@ -20,17 +20,11 @@ from pathlib import Path
 import pandas as pd
 import yaml
 
-from sb3_pcdqn.experiments.reports.ceiling import MEDIUM_KNOBS, REWARD_KNOBS
+from sb3_pcdqn.experiments.reports.ceiling import observation_key
 from sb3_pcdqn.experiments.reports.intervals import FLOAT_FORMAT, read_intervals
 from sb3_pcdqn.experiments.reports.report import write_report
 from sb3_pcdqn.experiments.schema.grid_file import parse_grid
 from sb3_pcdqn.experiments.schema.learners import LEARNERS, Scripted
-
-
-def observed(env: dict) -> tuple:
-    """What an agent of a run with resolved knobs ``env`` observes (ceiling.py's rule)."""
-    return tuple((k, None if k in MEDIUM_KNOBS and not env["pheromone"] else v)
-                 for k, v in sorted(env.items()) if k not in REWARD_KNOBS)
 
 
 def scripted_grid(grid_yaml: dict) -> dict:
@@ -42,7 +36,7 @@ def scripted_grid(grid_yaml: dict) -> dict:
     for run in grid.runs():
         if isinstance(LEARNERS[run.learner], Scripted):
             continue
-        key = (observed(run.env.to_dict()), tuple((a, run.cell[a]) for a in run.cell if a != "variant"))
+        key = (observation_key(run.env.to_dict()), tuple((a, run.cell[a]) for a in run.cell if a != "variant"))
         if key in seen:
             continue
         seen.add(key)

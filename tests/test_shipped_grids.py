@@ -176,21 +176,14 @@ SCRIPTED_RUNS = {"paper": 20, "paper_shaped": 20, "scale": 180, "scale_shaped": 
                  "tan2008": 20, "tan2008_shaped": 20}
 
 
-def _observed(run) -> tuple:
-    """What an agent of ``run`` observes: every knob but the reward's (the medium's are moot without it)."""
-    from sb3_pcdqn.experiments.reports.ceiling import MEDIUM_KNOBS, REWARD_KNOBS
-
-    env = run.env.to_dict()
-    return tuple((k, None if k in MEDIUM_KNOBS and not env["pheromone"] else v)
-                 for k, v in sorted(env.items()) if k not in REWARD_KNOBS)
-
-
 @pytest.mark.parametrize("name", sorted(SCRIPTED_RUNS))
 def test_every_learner_run_beside_a_planner_has_a_scripted_reference_on_its_observation(name: str) -> None:
     runs = load_grid(GRIDS / f"{name}.yaml").runs()
-    scripted = {(_observed(r), r.seed) for r in runs if r.learner == "scripted"}
+    from sb3_pcdqn.experiments.reports.ceiling import observation_key
+
+    scripted = {(observation_key(r.env.to_dict()), r.seed) for r in runs if r.learner == "scripted"}
     learners = [r for r in runs if r.learner not in ("planner", "scripted")]
-    assert learners and all((_observed(r), r.seed) in scripted for r in learners), name
+    assert learners and all((observation_key(r.env.to_dict()), r.seed) in scripted for r in learners), name
 
 
 def test_the_shipped_grids_extend_variants_instead_of_copying_them() -> None:

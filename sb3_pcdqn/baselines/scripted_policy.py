@@ -22,6 +22,7 @@ The rule, for each agent (the compass moves are scored, then a ``turn5`` agent t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -32,6 +33,7 @@ __all__ = ["ObservationLayout", "scripted_actions"]
 
 _DIRS = np.stack([DX, DY], axis=1)  # (8, 2) the compass moves N, NE, ..., NW
 _UNIT = _DIRS / np.linalg.norm(_DIRS, axis=1, keepdims=True)
+_BEARING = np.arctan2(_DIRS[:, 0], _DIRS[:, 1])[None, :]  # each move's bearing, clockwise from north
 #: penalties of a move, in cells of distance to the goal they outweigh
 UNSAFE = 1000.0
 CONTESTED = 4.0  # a cell a seen agent could step onto
@@ -62,14 +64,26 @@ class ObservationLayout:
                    config.n_agents, config.patch_radius, start)
 
 
+@cache
 def _danger_table(sense_range: int) -> tuple[np.ndarray, np.ndarray]:
     """(occupied, contested), each (8 moves, 8 rays, R distances): whether the nearest agent seen on a ray
-    at a distance is on the move's destination, or one step from it (so it could step onto it)."""
+    at a distance is on the move's destination, or one step from it (so it could step onto it); made once
+    per sense range."""
     r = np.arange(1, sense_range + 1)
     agent = _DIRS[None, :, None, :] * r[None, None, :, None]  # (1, ray, R, 2)
     dest = _DIRS[:, None, None, :]  # (move, 1, 1, 2)
     gap = np.abs(agent - dest).max(axis=-1)  # Chebyshev distance from the seen agent to the destination
     return gap == 0, gap == 1
+
+
+@cache
+def _patch_table(radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """(occupied, contested), each (patch cells, 8 moves) float: whether an agent on a patch cell is on the
+    move's destination, or one step from it; made once per patch radius."""
+    dy, dx = np.divmod(np.arange((2 * radius + 1) ** 2), 2 * radius + 1)
+    spots = np.stack([dx - radius, dy - radius], axis=1)  # (cells, 2)
+    gap = np.abs(spots[None, :, :] - _DIRS[:, None, :]).max(axis=2)  # (8 moves, cells)
+    return (gap == 0).T.astype(np.float64), (gap == 1).T.astype(np.float64)
 
 
 def scripted_actions(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
@@ -102,10 +116,9 @@ def scripted_actions(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
     seen = obs[:, 8:16]
     dist = np.where(seen > 0, np.rint(1.0 / np.maximum(seen, 1e-9)), 0).astype(np.int64)  # 0: no agent seen
     occupied_table, contested_table = _danger_table(R)
-    rays = np.arange(8)
     occupied = np.zeros((B, 8))
     contested = np.zeros((B, 8))
-    for e in rays:  # the nearest agent of ray e, at its distance
+    for e in range(8):  # the nearest agent of ray e, at its distance
         on = dist[:, e] > 0
         if not on.any():
             continue
@@ -113,15 +126,12 @@ def scripted_actions(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
         occupied[on] += occupied_table[:, e, :][:, k].T
         contested[on] += contested_table[:, e, :][:, k].T
     if layout.presence_start is not None:  # the presence patch: level 1 on every cell an agent is on now
-        r = layout.patch_radius
-        cells = (2 * r + 1) ** 2
+        on_cell, next_to = _patch_table(layout.patch_radius)
+        cells = on_cell.shape[0]
         here = obs[:, layout.presence_start: layout.presence_start + cells] >= 0.999
         here[:, cells // 2] = False  # the agent's own cell
-        dy, dx = np.divmod(np.arange(cells), 2 * r + 1)
-        spots = np.stack([dx - r, dy - r], axis=1)  # (cells, 2)
-        gap = np.abs(spots[None, :, :] - _DIRS[:, None, :]).max(axis=2)  # (8 moves, cells)
-        occupied = np.maximum(occupied, here.astype(np.float64) @ (gap == 0).T)
-        contested = np.maximum(contested, here.astype(np.float64) @ (gap == 1).T)
+        occupied = np.maximum(occupied, here @ on_cell)
+        contested = np.maximum(contested, here @ next_to)
     dest = _DIRS[None, :, :]  # (1, 8, 2)
     arrives = sees_target[:, None] & np.all(dest == target[:, None, :], axis=2)
     # 3. the choice
@@ -129,8 +139,7 @@ def scripted_actions(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
     cheb = np.abs(after).max(axis=2)
     euclid = np.sqrt((after * after).sum(axis=2))
     toward = np.arctan2(goal[:, 0], goal[:, 1])  # the goal's bearing, clockwise from north
-    bearing = np.arctan2(_DIRS[:, 0], _DIRS[:, 1])[None, :]
-    clockwise = np.mod(bearing - toward[:, None], 2 * np.pi)  # 0: straight at it, growing clockwise
+    clockwise = np.mod(_BEARING - toward[:, None], 2 * np.pi)  # 0: straight at it, growing clockwise
     risk = np.where(arrives, 0.0, OCCUPIED * occupied + CONTESTED * contested)
     score = UNSAFE * blocked + risk + cheb + 0.1 * euclid + 1e-3 * clockwise
     if layout.n_actions == 8:

@@ -65,15 +65,14 @@ OBS_ID_START = 30
 class MinefieldSim:
     """K worlds x N agents: core world + pheromone medium + observation builder.
 
-    :param config: the task's knobs (validated here).
+    :param config: the task's knobs.
     :param n_worlds: K.
     :param seed: keys every world's generator (None: fresh entropy); a sequence of G seeds keys G equal
         groups of worlds, each as if alone (``MinefieldCore._set_seed``).
     """
 
     def __init__(self, config: MinefieldConfig, n_worlds: int = 1, seed: int | Sequence[int] | None = None) -> None:
-        config.validate()
-        self.config = config
+        self.config = config  # valid by construction (MinefieldConfig.__post_init__)
         self.core = MinefieldCore(config, n_worlds, seed)
         K, N = self.core.n_worlds, config.n_agents
         self.n_worlds, self.n_agents = K, N

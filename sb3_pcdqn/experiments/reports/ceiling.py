@@ -12,14 +12,15 @@ reward changes what a learner learns, not what it sees; with the medium off, nei
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.experiments.folders.run_folder import read_grid_file
 
-__all__ = ["LAYOUT_KNOBS", "REFERENCES", "REWARD_KNOBS", "References", "reference_layouts", "reference_shares"]
+__all__ = ["LAYOUT_KNOBS", "MEDIUM_KNOBS", "REFERENCES", "REWARD_KNOBS", "References", "observation_key",
+           "reference_layouts", "reference_shares"]
 
 LAYOUT_KNOBS = ("size", "n_agents", "n_mines", "n_targets", "min_start_distance")
 """The env knobs that decide a trial's layout (with the seed, the world and the trial's number)."""
@@ -40,6 +41,13 @@ columns are then all 0)."""
 _OBSERVED = tuple(k for k in MinefieldConfig.__dataclass_fields__ if k not in REWARD_KNOBS)
 
 
+def observation_key(env: Mapping[str, Any]) -> tuple[Any, ...]:
+    """What an agent of a run with the env knobs ``env`` (every knob) observes: each knob but the reward's, the
+    medium's as None without the medium. Two runs with the same key observe alike."""
+    moot = not env.get("pheromone", True)
+    return tuple(None if moot and knob in MEDIUM_KNOBS else env.get(knob) for knob in _OBSERVED)
+
+
 def reference_layouts(out_dir: str | Path) -> References:
     """From a grid folder's ``grid.yaml``: for each reference learner with a variant in the grid, those variants
     and every variant's key (its :data:`LAYOUT_KNOBS` for the planner; every knob but :data:`REWARD_KNOBS`
@@ -52,15 +60,12 @@ def reference_layouts(out_dir: str | Path) -> References:
     defaults = MinefieldConfig().to_dict()
     out: References = {}
     for learner in REFERENCES:
-        knobs = LAYOUT_KNOBS if learner == "planner" else _OBSERVED
         kinds, keys = set(), {}
         for name, variant in variants.items():
             variant = variant if isinstance(variant, dict) else {}
             own: dict[str, Any] = variant["env"] if isinstance(variant.get("env"), dict) else {}
             env = {**defaults, **top, **own}
-            if not env.get("pheromone", True):
-                env.update({knob: None for knob in MEDIUM_KNOBS})
-            keys[str(name)] = tuple(env.get(knob) for knob in knobs)
+            keys[str(name)] = tuple(env[k] for k in LAYOUT_KNOBS) if learner == "planner" else observation_key(env)
             if variant.get("learner") == learner:
                 kinds.add(str(name))
         if kinds:
