@@ -111,8 +111,12 @@ def test_the_baseline_reads_no_simulator() -> None:
     imported = [(node.module, [a.name for a in node.names]) for node in ast.walk(ast.parse(source.read_text()))
                 if isinstance(node, ast.ImportFrom)]
     assert ("sb3_pcdqn.envs.core", ["DX", "DY"]) in imported
-    assert all(module in ("__future__", "dataclasses", "functools", "sb3_pcdqn.envs.config", "sb3_pcdqn.envs.core")
-               for module, _ in imported), imported
+    allowed = ("__future__", "dataclasses", "functools", "sb3_pcdqn.envs.config", "sb3_pcdqn.envs.core",
+               "sb3_pcdqn.envs.neighbours")
+    assert all(module in allowed for module, _ in imported), imported
+    tables = source.parent.parent / "envs" / "neighbours.py"  # the sonar tables it shares with the observation
+    assert [node.module for node in ast.walk(ast.parse(tables.read_text())) if isinstance(node, ast.ImportFrom)] == [
+        "__future__", "functools", "sb3_pcdqn.envs.core"]
     assert ("sb3_pcdqn.envs.core", ["DX", "DY"]) == next(i for i in imported if i[0] == "sb3_pcdqn.envs.core")
     env = make_minefield_vec_env(n_worlds=2, seed=0, pheromone=False)
     policy = ScriptedPolicy("MlpPolicy", env)

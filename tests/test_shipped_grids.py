@@ -154,6 +154,9 @@ PINNED_RUNS = {
 }
 
 
+KNOBS_SINCE_THE_PINS = ("observe_contested",)
+
+
 @pytest.mark.parametrize("name", sorted(PINNED_RUNS))
 def test_every_shipped_file_expands_to_its_pinned_runs(name: str) -> None:
     import hashlib
@@ -166,6 +169,10 @@ def test_every_shipped_file_expands_to_its_pinned_runs(name: str) -> None:
     runs = load_tune(path).grid.runs() if "search" in yaml.safe_load(path.read_text()) or name.startswith("tune") \
         else load_grid(path).runs()
     kept = [r.to_dict() for r in runs if r.learner != "scripted"]
+    for run in kept:  # knobs added after the pins change no run while they are off
+        for knob in KNOBS_SINCE_THE_PINS:
+            if run["env"][knob] is False:
+                del run["env"][knob]
     digest = hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()
     assert (len(kept), digest[:16]) == PINNED_RUNS[name]
     assert sum(r.learner == "scripted" for r in runs) == SCRIPTED_RUNS.get(name, 0)

@@ -28,6 +28,7 @@ import numpy as np
 
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.envs.core import DX, DY
+from sb3_pcdqn.envs.neighbours import agent_danger_tables
 
 __all__ = ["ObservationLayout", "scripted_actions"]
 
@@ -62,18 +63,6 @@ class ObservationLayout:
         start = 30 + config.id_dim + config.patch_cells if presence else None
         return cls(config.size, config.sense_range, config.n_actions, 30, config.id_encoding == "onehot",
                    config.n_agents, config.patch_radius, start)
-
-
-@cache
-def _danger_table(sense_range: int) -> tuple[np.ndarray, np.ndarray]:
-    """(occupied, contested), each (8 moves, 8 rays, R distances): whether the nearest agent seen on a ray
-    at a distance is on the move's destination, or one step from it (so it could step onto it); made once
-    per sense range."""
-    r = np.arange(1, sense_range + 1)
-    agent = _DIRS[None, :, None, :] * r[None, None, :, None]  # (1, ray, R, 2)
-    dest = _DIRS[:, None, None, :]  # (move, 1, 1, 2)
-    gap = np.abs(agent - dest).max(axis=-1)  # Chebyshev distance from the seen agent to the destination
-    return gap == 0, gap == 1
 
 
 @cache
@@ -115,7 +104,7 @@ def scripted_actions(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
     blocked = obs[:, 0:8] >= 0.999  # 1/r with r = 1
     seen = obs[:, 8:16]
     dist = np.where(seen > 0, np.rint(1.0 / np.maximum(seen, 1e-9)), 0).astype(np.int64)  # 0: no agent seen
-    occupied_table, contested_table = _danger_table(R)
+    occupied_table, contested_table = agent_danger_tables(R)
     occupied = np.zeros((B, 8))
     contested = np.zeros((B, 8))
     for e in range(8):  # the nearest agent of ray e, at its distance

@@ -110,6 +110,11 @@ class MinefieldConfig:
     :param observe_time: add one observation column, the steps of the trial so far / ``max_steps``
         (the last column; docs/environment.md, Observation). With a time-out that ends the trial, as
         under ``reward="shaped"``, it is what lets an agent tell how close the time limit is.
+    :param observe_contested: add 8 observation columns, one per compass move: 1 when an agent the agent
+        sonar shows 1 or 2 cells away is on the move's destination or one step from it (it could step onto
+        it this step), else 0. They are a function of the agent sonar columns, so they add no information;
+        they give the network the collision risk of each move as one input (docs/environment.md,
+        Observation; reports/diagnosis/).
     """
 
     size: int = 16
@@ -149,6 +154,7 @@ class MinefieldConfig:
     presence: bool = False
     presence_evaporation: float = 0.5
     patch_radius: int = 0
+    observe_contested: bool = False
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> MinefieldConfig:
@@ -181,7 +187,8 @@ class MinefieldConfig:
     @property
     def obs_dim(self) -> int:
         """Length of the observation vector (see ``sb3_pcdqn.envs.sim`` for the layout table)."""
-        return 30 + self.id_dim + self.patch_dim + (1 if self.observe_time else 0)
+        extra = (8 if self.observe_contested else 0) + (1 if self.observe_time else 0)
+        return 30 + self.id_dim + self.patch_dim + extra
 
     @property
     def id_dim(self) -> int:
@@ -322,6 +329,7 @@ _OWN: dict[str, Callable[[str, Any], None]] = {
     "presence": _own_bool,
     "presence_evaporation": _own_real(0.0, 1.0, "(0, 1]", open_low=True),
     "patch_radius": _own_int(0, MAX_SENSE_RANGE),
+    "observe_contested": _own_bool,
 }
 """Each knob's own check: its type and the range it allows whatever the other knobs are."""
 

@@ -17,6 +17,8 @@ columns    content
 then       with ``patch_radius`` r >= 1 only: the (2r + 1)^2 target-mark levels / eps_max around the
            agent, node (x + dx, y + dy) at (dy + r)(2r + 1) + (dx + r); then, with ``presence``, the
            presence channel's levels in the same order (all 0 with pheromone off)
+then       with ``observe_contested`` only: 8 columns, one per compass move N .. NW: 1 when an agent the
+           agent sonar shows 1 or 2 cells away is on the move's destination or one step from it, else 0
 last       with ``observe_time`` only: the steps of the trial so far / max_steps (0 on a trial's
            first observation)
 =========  =====================================================================================
@@ -53,6 +55,7 @@ import numpy as np
 from sb3_pcdqn.envs import _rng
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.envs.core import ARRIVED, MinefieldCore, StepResult
+from sb3_pcdqn.envs.neighbours import contested_moves
 from sb3_pcdqn.envs.pheromone import PheromoneField
 
 OBS_SONAR = slice(0, 16)
@@ -248,6 +251,9 @@ class MinefieldSim:
         cols[OBS_ID_START : OBS_ID_START + len(self._id_cols)] = self._id_cols
         if c.patch_radius:
             self._observe_patch(cols, x, y, None if worlds is None else np.asarray(worlds))
+        if c.observe_contested:
+            start = self._patch_start + c.patch_dim
+            cols[start : start + 8] = contested_moves(sonar[8:16])
         if c.observe_time:
             cols[-1] = (core.t[sel] / c.max_steps)[:, None]
         return cols.transpose(1, 2, 0).copy()
