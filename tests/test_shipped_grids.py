@@ -220,3 +220,17 @@ def test_a_variant_extends_another_key_by_key_and_bad_extends_are_one_line() -> 
                          ({"a": {"extends": ["b"]}, "b": {}}, r"variants\.a\.extends: must name a variant")):
         with pytest.raises(ConfigError, match=message):
             parse_grid({"variants": bad})
+
+
+def test_committed_reports_name_their_folders_relative_to_the_repository() -> None:
+    """No README, report, record or script under reports/ or docs/ names a folder of the machine it was made
+    on (``/work/...``, ``/tmp/...``, a home folder): a reader reruns the commands from the repository root."""
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    machine = re.compile(r"(^|[^A-Za-z0-9_.])/(work|tmp|home|root|Users|mnt|opt)/")
+    files = [root / "README.md", *[p for folder in ("reports", "docs") for p in (root / folder).rglob("*")
+                                   if p.suffix in (".md", ".json", ".py", ".yaml", ".csv") and "runs" not in p.parts]]
+    named = [f"{p.relative_to(root)}:{i}" for p in files for i, line in enumerate(p.read_text().splitlines(), 1)
+             if machine.search(line)]
+    assert named == []

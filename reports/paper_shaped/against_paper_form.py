@@ -2,9 +2,9 @@
 reward: paper (reports/paper/packed), from the pairwise `sb3-pcdqn compare` tables named on the command line.
 
     for v in d3qn_per pcdqn dqn ddqn dueling per sb3_dqn qrdqn; do
-      sb3-pcdqn compare reports/paper/packed:$v reports/paper_shaped:$v --out /tmp/pair_$v.csv > /dev/null
+      sb3-pcdqn compare reports/paper/packed:$v reports/paper_shaped:$v --out runs/pair_$v.csv > /dev/null
     done
-    python reports/paper_shaped/against_paper_form.py /tmp/pair_*.csv > reports/paper_shaped/against_paper_form.md
+    python reports/paper_shaped/against_paper_form.py runs/pair_*.csv > reports/paper_shaped/against_paper_form.md
 """
 
 import sys
