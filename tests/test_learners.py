@@ -173,3 +173,33 @@ def test_register_refuses_a_taken_name_or_a_key_with_another_check(tiny_dqn: Lea
     clash = dataclasses.replace(TINY_DQN, name="other", keys={"gamma": integer(0, 1)})
     with pytest.raises(ValueError, match="gamma"):
         register(clash)
+
+
+@pytest.mark.parametrize("name", [name for name, learner in LEARNERS.items() if learner.has_network])
+def test_a_lin_learning_rate_is_rl_zoo3_s_linear_schedule_to_zero(name: str) -> None:
+    """``learning_rate: lin_0.002`` is 0.002 at the start, 0.001 halfway and 0 at the end of the run, and the
+    optimizer steps with the schedule's value for the run's progress."""
+    model = LEARNERS[name].build({**SMALL, "learning_rate": "lin_0.002"}, _env(), seed=0, device="cpu")
+    assert [model.lr_schedule(p) for p in (1.0, 0.5, 0.0)] == [0.002, 0.001, 0.0]
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Rates(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.rates: list[float] = []
+
+        def _on_step(self) -> bool:
+            self.rates.append(self.model.policy.optimizer.param_groups[0]["lr"])
+            return True
+
+    rates = Rates()
+    model.learn(total_timesteps=400, callback=rates)  # 200 VecEnv steps of 2 agents; training from step 25
+    trained = rates.rates[30:]
+    assert all(a >= b for a, b in zip(trained, trained[1:])) and 0.0 <= trained[-1] < trained[0] < 0.002
+    assert trained[0] == pytest.approx(0.002 * (1 - 31 / 200), abs=2e-5)  # set by the train() of step 30
+
+
+@pytest.mark.parametrize("value", ["lin_0", "lin_-1", "lin_x", "lin_", "exp_0.1", "0", -1.0, True, "lin_inf"])
+def test_a_learning_rate_that_is_no_rate_or_schedule_is_refused_by_name(value: Any) -> None:
+    with pytest.raises(ConfigError, match=r"algo.learning_rate: must be a number in \(0, inf\), or 'lin_<number>'"):
+        parse_grid({"algo": {"learning_rate": value}}).runs()

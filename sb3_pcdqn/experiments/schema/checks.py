@@ -76,6 +76,32 @@ def real(low: float, high: float, open_low: bool = False) -> Check:
     return Check(accept, text)
 
 
+LINEAR_PREFIX = "lin_"
+
+
+def rate() -> Check:
+    """A learning rate: a number in (0, inf), or rl-zoo3's ``lin_<number>``, linear from that number at
+    the start of the run to 0 at its end (:func:`learning_rate_of` makes the schedule)."""
+    def accept(v: Any) -> Any:
+        if isinstance(v, str) and v.strip().startswith(LINEAR_PREFIX):
+            x = as_float(v.strip()[len(LINEAR_PREFIX):])
+            return v.strip() if x is not None and math.isfinite(x) and x > 0 else None
+        x = as_float(v)
+        return x if x is not None and math.isfinite(x) and x > 0 else None
+    text = f"a number in (0, inf), or '{LINEAR_PREFIX}<number>' (linear from the number to 0 over the run)"
+    return Check(accept, text)
+
+
+def learning_rate_of(value: float | str) -> Any:
+    """What the algorithm takes for an accepted :func:`rate`: the number, or SB3's ``LinearSchedule`` from
+    the number (progress remaining 1) to 0 (progress remaining 0), which is rl-zoo3's ``lin_`` schedule."""
+    if isinstance(value, str):
+        from stable_baselines3.common.utils import LinearSchedule
+
+        return LinearSchedule(float(value[len(LINEAR_PREFIX):]), 0.0, 1.0)
+    return value
+
+
 def boolean() -> Check:
     return Check(lambda v: v if isinstance(v, bool) else None, "true or false")
 

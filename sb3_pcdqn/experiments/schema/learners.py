@@ -40,11 +40,11 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_pcdqn.dqn.policies import DEFAULT_NET_ARCH
 from sb3_pcdqn.envs.config import MinefieldConfig
 from sb3_pcdqn.errors import SettingError, short_repr
-from sb3_pcdqn.experiments.schema.checks import Check, boolean, integer, layers, real
+from sb3_pcdqn.experiments.schema.checks import Check, boolean, integer, layers, learning_rate_of, rate, real
 
 #: the keyword arguments of SB3's ``DQN`` that every learner here takes (checks of a grid file's values)
 DQN_KEYS: dict[str, Check] = {
-    "learning_rate": real(0.0, math.inf, open_low=True),
+    "learning_rate": rate(),
     "buffer_size": integer(1, 10**8),
     "learning_starts": integer(0),
     "batch_size": integer(1, 1 << 16),
@@ -104,8 +104,11 @@ class Method:
     def build(self, algo: Mapping[str, Any], env: VecEnv, seed: int, device: str = "auto",
               tensorboard_log: str | None = None) -> BaseAlgorithm:
         """The algorithm with the run's ``algo`` keys on ``env``, seeded ``seed``, on ``device``."""
+        kwargs = dict(algo)
+        if "learning_rate" in kwargs:
+            kwargs["learning_rate"] = learning_rate_of(kwargs["learning_rate"])
         return self.algorithm_class()("MlpPolicy", env, seed=seed, policy_kwargs={}, device=device,
-                                      tensorboard_log=tensorboard_log, **dict(algo))
+                                      tensorboard_log=tensorboard_log, **kwargs)
 
     def pack_key(self, run: Mapping[str, Any]) -> Any:
         """Runs with the same key train together in one process; None: the run trains alone. ``run`` is
@@ -153,6 +156,8 @@ class Learner(Method):
         seeded ``seed``, on ``device``."""
         kwargs = {key: _copy(value) for key, value in self.defaults.items() if key not in self.policy_keys}
         kwargs.update(algo)
+        if "learning_rate" in kwargs:
+            kwargs["learning_rate"] = learning_rate_of(kwargs["learning_rate"])
         policy_kwargs = {key: _copy(kwargs.pop(key, self.network[key])) for key in self.policy_keys}
         return self.algorithm_class()("MlpPolicy", env, seed=seed, policy_kwargs=policy_kwargs, device=device,
                                       tensorboard_log=tensorboard_log, **kwargs)
