@@ -65,10 +65,92 @@ variants:
     env:
       pheromone: false
     algo: {}
+  scripted_d3qn_per:
+    learner: scripted
+    env:
+      size: 16
+      n_agents: 4
+      n_mines: 15
+      n_targets: 1
+      max_steps: 30
+      sense_range: 5
+      actions: compass8
+      min_start_distance: 4
+      id_encoding: onehot
+      turn_penalty: 0.0538
+      stop_penalty: 0.0624
+      sigma: 0.0241
+      lambda_: 1.34
+      beta: 0.16
+      pheromone: false
+      deposit: arrival
+      evaporation: 0.862
+      diffusion: 0.05
+      eps_0: 1.0
+      eps_min: 0.0
+      eps_max: 10.0
+      gauss_a: 1.0
+      gauss_b: 0.0
+      c: 0.232
+      attractor_rule: argmax
+      attractor_reward: paper
+      potential_gamma: 0.987
+      reward: shaped
+      timeout_penalty: 1.0
+      observe_time: true
+      target_visibility: always
+      target_radius: 5
+      presence: false
+      presence_evaporation: 0.5
+      patch_radius: 0
+      observe_contested: false
+    algo: {}
+  scripted_pcdqn:
+    learner: scripted
+    env:
+      size: 16
+      n_agents: 4
+      n_mines: 15
+      n_targets: 1
+      max_steps: 30
+      sense_range: 5
+      actions: compass8
+      min_start_distance: 4
+      id_encoding: onehot
+      turn_penalty: 0.0538
+      stop_penalty: 0.0624
+      sigma: 0.0241
+      lambda_: 1.47
+      beta: 0.475
+      pheromone: true
+      deposit: arrival
+      evaporation: 0.959
+      diffusion: 0.225
+      eps_0: 1.0
+      eps_min: 0.0
+      eps_max: 10.0
+      gauss_a: 1.0
+      gauss_b: 0.0
+      c: 0.731
+      attractor_rule: argmax
+      attractor_reward: paper
+      potential_gamma: 0.995
+      reward: shaped
+      timeout_penalty: 1.0
+      observe_time: true
+      target_visibility: always
+      target_radius: 5
+      presence: false
+      presence_evaporation: 0.5
+      patch_radius: 0
+      observe_contested: false
+    algo: {}
 grid:
   variant:
   - d3qn_per
   - pcdqn
+  - scripted_d3qn_per
+  - scripted_pcdqn
   seed:
   - 0
   - 1
