@@ -28,12 +28,19 @@ def agent_danger_tables(sense_range: int) -> tuple[np.ndarray, np.ndarray]:
     return gap == 0, gap == 1
 
 
+@cache
+def _reach() -> np.ndarray:
+    """(8 moves, 8 rays, 2 distances) float32: a seen agent at r = 1 or 2 on the ray can reach the move's
+    destination in one step (made once; read on every observation)."""
+    occupied, contested = agent_danger_tables(2)
+    return (occupied | contested).astype(np.float32)
+
+
 def contested_moves(agent_sonar: np.ndarray) -> np.ndarray:
     """The ``observe_contested`` columns (8 moves, ...) float32 from the agent sonar (8 rays, ...) of 1/r:
     1 where an agent seen at r = 1 or 2 is on or next to the move's destination (agents farther away
     cannot reach it in one step)."""
-    occupied, contested = agent_danger_tables(2)
-    reach = (occupied | contested).astype(np.float32)  # (move, ray, r)
+    reach = _reach()
     near = np.stack([agent_sonar > 0.75, (agent_sonar > 0.4) & (agent_sonar < 0.6)], axis=-1)  # 1/1, 1/2
     hits = np.tensordot(reach, near.astype(np.float32), axes=([1, 2], [0, near.ndim - 1]))
     return (hits > 0).astype(np.float32)

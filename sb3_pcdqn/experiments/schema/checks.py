@@ -82,12 +82,12 @@ LINEAR_PREFIX = "lin_"
 def rate() -> Check:
     """A learning rate: a number in (0, inf), or rl-zoo3's ``lin_<number>``, linear from that number at
     the start of the run to 0 at its end (:func:`learning_rate_of` makes the schedule)."""
+    number = real(0.0, math.inf, open_low=True).accept
+
     def accept(v: Any) -> Any:
         if isinstance(v, str) and v.strip().startswith(LINEAR_PREFIX):
-            x = as_float(v.strip()[len(LINEAR_PREFIX):])
-            return v.strip() if x is not None and math.isfinite(x) and x > 0 else None
-        x = as_float(v)
-        return x if x is not None and math.isfinite(x) and x > 0 else None
+            return v.strip() if number(v.strip()[len(LINEAR_PREFIX):]) is not None else None
+        return number(v)
     text = f"a number in (0, inf), or '{LINEAR_PREFIX}<number>' (linear from the number to 0 over the run)"
     return Check(accept, text)
 
